@@ -1,0 +1,136 @@
+"""``peachcal demo``: the pipeline as far as it exists, on the shipped data, into one
+folder with params.yaml, figures and report.md.
+
+Today that is the lab stage: every shipped creep specimen fitted with the paper's
+KV model, the shear-box friction fit, one params.yaml and a report that says
+which fits leave a structured residual (the later diagnosis explains those).
+"""
+
+from importlib import resources
+from pathlib import Path
+
+from peachcal import __version__, export, plotting
+from peachcal.errors import InputError
+from peachcal.fit import fit_creep, fit_friction
+from peachcal.load import read_creep_csv, read_friction_csv
+
+__all__ = ["run_demo", "shipped_data_dir"]
+
+
+def shipped_data_dir():
+    """The shipped ``data/`` folder: inside the installed wheel, or the source checkout's."""
+    packaged = Path(str(resources.files("peachcal"))) / "shipped_data"
+    if packaged.is_dir():
+        return packaged
+    checkout = Path(__file__).resolve().parents[2] / "data"
+    if checkout.is_dir():
+        return checkout
+    raise InputError("shipped data not found: reinstall peachcal (pip install .)")
+
+
+def run_demo(out_dir, data_dir=None):
+    """Fit the shipped lab data and write the demo folder; returns a summary dict."""
+    data = Path(data_dir) if data_dir is not None else shipped_data_dir()
+    creep_files = sorted((data / "creep").glob("*.csv"))
+    friction_files = sorted((data / "friction").glob("*.csv"))
+    if not creep_files or not friction_files:
+        raise InputError("no creep or friction CSV files in the shipped data", file=data)
+    tests = [read_creep_csv(f) for f in creep_files]
+    creep_fits = [fit_creep(t, "kv") for t in tests]
+    friction_fit = fit_friction([read_friction_csv(f) for f in friction_files])
+    creep_doc = export.creep_document(creep_fits)
+    friction_doc = export.friction_document(friction_fit)
+
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError("--out names a file, expected a folder", file=out_dir)
+    params = {"creep": creep_doc, "friction": friction_doc,
+              "fruit": export.fruit_section(tests)}
+    files = {
+        "creep_fit.png": plotting.figure_bytes(plotting.creep_figure(creep_fits),
+                                               "creep_fit.png"),
+        "friction_fit.png": plotting.figure_bytes(plotting.friction_figure(friction_fit),
+                                                  "friction_fit.png"),
+        "report.md": report(creep_doc, friction_doc, data),
+    }
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # a fresh document each run: the demo never merges into an older one
+    files = {"params.yaml": export.dump_yaml(export.merge_params(None, params)), **files}
+    for name, payload in files.items():
+        export.write_atomic(out_dir / name, payload)
+    return {"out": str(out_dir), "files": list(files),
+            "creep": {"model": creep_doc["model"],
+                      "parameters": creep_doc["parameters"],
+                      "structured_specimens": creep_doc["diagnosis"]["structured_specimens"]},
+            "friction": {"mu": friction_doc["parameters"]["mu"]}}
+
+
+def _pm(p, fmt=".4g"):
+    err = "–" if p["stderr"] is None else format(p["stderr"], fmt)
+    return f"{format(p['value'], fmt)} ± {err}"
+
+
+def report(creep_doc, friction_doc, data_dir):
+    """The demo's report.md."""
+    lines = [
+        "# peachcal demo report",
+        "",
+        f"peachcal {__version__}. Data: `{data_dir}` (the shipped files are **synthetic**, "
+        "made by `tools/make_data.py`; see the README in each data folder).",
+        "",
+        "## Creep tests: Kelvin–Voigt fits (the paper's model)",
+        "",
+        "x(t) = F/k · (1 − exp(−t/t_rel)), t_rel = b/k; ± one standard error.",
+        "",
+        "| specimen | k [N/m] | b [N s/m] | t_rel [s] | corr(k,b) | RMSE [µm] | R² | "
+        "residual structured |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for s in creep_doc["specimens"]:
+        p = s["parameters"]
+        lines.append(
+            f"| {s['sample_id']} | {_pm(p['k'])} | {_pm(p['b'])} | {_pm(p['t_rel'])} | "
+            f"{s['correlations']['k,b']:.3f} | {s['statistics']['rmse'] * 1e6:.2f} | "
+            f"{s['statistics']['r2']:.6f} | {'**yes**' if s['diagnosis']['structured'] else 'no'}"
+            " |")
+    pop = creep_doc["population"]["parameters"]
+    lines += [
+        "",
+        f"Population of {creep_doc['population']['n_specimens']} specimens (mean, sd, CV):",
+        "",
+        "| parameter | mean | sd | CV |",
+        "|---|---|---|---|",
+    ]
+    for name, s in pop.items():
+        lines.append(f"| {name} [{s['unit']}] | {s['mean']:.4g} | {s['sd']:.4g} | "
+                     f"{100 * s['cv']:.1f} % |")
+    structured = creep_doc["diagnosis"]["structured_specimens"]
+    lines += [
+        "",
+        "The paper's values for comparison: k = 1044 N/m, b = 38750 N s/m (t_rel ≈ 37.1 s).",
+        "",
+        ("Specimens whose KV residual is structured (runs or Ljung–Box test, p < 0.01): "
+         + ", ".join(structured) + ". A plain KV contact misses something in these curves; "
+         "`fit-creep --model kv-instant | burgers | kv2` fits the richer models."
+         ) if structured else "No KV residual shows structure.",
+        "",
+        "![creep fits](creep_fit.png)",
+        "",
+        "## Shear-box friction",
+        "",
+    ]
+    mu = friction_doc["parameters"]["mu"]
+    st = friction_doc["statistics"]
+    lo, hi = mu["ci95"]
+    lines += [
+        f"Coulomb F = mu·N through the origin over {st['n']} trials: mu = {_pm(mu)} "
+        f"(95 % CI {lo:.4f}–{hi:.4f}), RMSE {st['rmse']:.3g} N. The paper reports 0.512.",
+        "",
+        "![friction fit](friction_fit.png)",
+        "",
+    ]
+    notes = creep_doc.get("warnings", []) + friction_doc.get("warnings", [])
+    if notes:
+        lines += ["## Warnings", ""] + [f"- {w}" for w in notes] + [""]
+    lines += ["All parameters, statistics and provenance are in `params.yaml`.", ""]
+    return "\n".join(lines)

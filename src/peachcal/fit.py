@@ -1,0 +1,313 @@
+"""Fits of the lab tests: creep (lmfit, any model of :mod:`models.creep`) and
+shear-box friction (statsmodels OLS).
+
+Standard errors come from the covariance of the least-squares fit scaled by the
+residual variance; the coverage tests in tests/test_20_fit.py check on seeded
+synthetic data that they are honest. Non-convergence is reported
+(``converged: False`` plus a :class:`PeachcalWarning`), never raised.
+"""
+
+import warnings
+from dataclasses import dataclass, field
+
+import lmfit
+import numpy as np
+import statsmodels.api as sm
+from statsmodels.sandbox.stats.runs import runstest_1samp
+from statsmodels.stats.diagnostic import acorr_ljungbox
+
+from peachcal.errors import FitError, InputError, PeachcalWarning
+from peachcal.models.creep import CREEP_MODELS, creep_response
+
+__all__ = [
+    "CreepFit",
+    "FrictionFit",
+    "Param",
+    "fit_creep",
+    "fit_friction",
+    "population_summary",
+    "residual_structure",
+]
+
+#: p-value under which a residual test calls the residual structured
+STRUCTURE_ALPHA = 0.01
+#: lag of the Ljung–Box test
+LJUNG_BOX_LAG = 10
+
+
+@dataclass(frozen=True, slots=True)
+class Param:
+    """A fitted value in SI with its standard error (None when not estimable)."""
+
+    value: float
+    stderr: float | None
+    unit: str
+
+    def to_dict(self):
+        return {"value": float(self.value),
+                "stderr": None if self.stderr is None else float(self.stderr),
+                "unit": self.unit}
+
+    def scaled(self, factor, unit):
+        return Param(self.value * factor,
+                     None if self.stderr is None else self.stderr * factor, unit)
+
+
+@dataclass(eq=False)
+class CreepFit:
+    """Result of fitting one creep test; ``curve`` and ``residual`` are [m] at test.t."""
+
+    test: object
+    model: object
+    parameters: dict
+    correlations: dict
+    statistics: dict
+    converged: bool
+    message: str
+    curve: np.ndarray
+    residual: np.ndarray
+    residual_tests: dict
+    moduli: dict | None = None
+    warnings: list = field(default_factory=list)
+
+
+@dataclass(eq=False)
+class FrictionFit:
+    """Result of a friction fit; ``mu_ci95`` is the 95 % confidence interval of mu."""
+
+    tests: list
+    model: str
+    mu: Param
+    mu_ci95: tuple
+    offset: Param | None
+    statistics: dict
+    residual_tests: dict
+    normal: np.ndarray
+    shear: np.ndarray
+    curve: np.ndarray
+    warnings: list = field(default_factory=list)
+
+    @property
+    def residual(self):
+        return self.shear - self.curve
+
+
+def _warn(messages, text):
+    messages.append(text)
+    warnings.warn(text, PeachcalWarning, stacklevel=3)
+
+
+def information_criteria(rss, n, n_params):
+    """AIC and BIC of a Gaussian least-squares fit, lmfit's convention:
+    n ln(RSS/n) + 2p and n ln(RSS/n) + p ln n."""
+    base = n * np.log(max(rss, np.finfo(float).tiny) / n)
+    return float(base + 2 * n_params), float(base + np.log(n) * n_params)
+
+
+def residual_structure(residual):
+    """Runs test and Ljung–Box test of a residual series: p-values and a verdict.
+
+    ``structured`` is True when either p-value is below :data:`STRUCTURE_ALPHA`;
+    white noise gives False in about 2 % of cases.
+    """
+    residual = np.asarray(residual, dtype=float)
+    if residual.size < 3 * LJUNG_BOX_LAG or np.ptp(residual) == 0:
+        return {"structured": None, "runs_p": None, "ljung_box_p": None}
+    _, runs_p = runstest_1samp(residual, cutoff=0.0)
+    lb_p = acorr_ljungbox(residual, lags=[LJUNG_BOX_LAG], return_df=True)["lb_pvalue"].iloc[0]
+    return {"structured": bool(min(runs_p, lb_p) < STRUCTURE_ALPHA),
+            "runs_p": float(runs_p), "ljung_box_p": float(lb_p)}
+
+
+# --- creep ------------------------------------------------------------------------------
+
+
+def _kv_guess(test):
+    """k from the end displacement, t_rel from the time to 63 % of it."""
+    loaded = test.loaded
+    t, x = test.t[loaded], test.x[loaded]
+    tail = max(3, len(x) // 20)
+    x_end = float(np.median(x[-tail:]))
+    if not x_end > 0:
+        raise InputError(f"the displacement under load ends at {x_end:.3g} m: it must grow "
+                         "positive (compression) under load", file=test.source,
+                         key="displacement")
+    k = test.nominal_force / x_end
+    t0 = 0.0 if test.step_load else t[0]
+    reached = np.flatnonzero(x >= 0.632 * x_end)
+    tau = max(float(t[reached[0]] - t0) if reached.size else test.load_duration / 3,
+              test.load_duration / 1000)
+    return k, k * tau
+
+
+def _seeds(model, kv_fit):
+    """Starting points for the richer models, from the plain KV fit."""
+    k, b = kv_fit["k"], kv_fit["b"]
+    tau, duration = b / k, kv_fit["duration"]
+    if model.name == "kv":
+        return [{"k": k, "b": b}]
+    if model.name == "kv-instant":
+        return [{"k_inst": 10 * k, "k": 1.1 * k, "b": 1.1 * b},
+                {"k_inst": 3 * k, "k": 1.5 * k, "b": 1.5 * b}]
+    if model.name == "burgers":
+        return [{"k": 1.1 * k, "b": b, "b_flow": 20 * k * duration},
+                {"k": 1.5 * k, "b": b, "b_flow": 3 * k * duration}]
+    if model.name == "kv2":
+        return [{"k": 2 * k, "b": 2 * k * tau / 3, "k2": 2 * k, "b2": 2 * k * 3 * tau},
+                {"k": 1.2 * k, "b": 1.2 * k * tau / 2, "k2": 6 * k, "b2": 6 * k * 5 * tau},
+                {"k": 6 * k, "b": 6 * k * tau / 5, "k2": 1.2 * k, "b2": 1.2 * k * 1.5 * tau}]
+    raise ValueError(f"no starting points for model {model.name!r}")
+
+
+def _minimize(model, test, start):
+    params = lmfit.Parameters()
+    for spec in model.fitted:
+        params.add(spec.name, value=start[spec.name], min=0.0)
+    for spec, num, den in model.derived:
+        params.add(spec.name, expr=f"{num}/{den}")
+
+    def residual(p):
+        return creep_response(model, p.valuesdict(), test.t, test.force, test.step_load) - test.x
+
+    if not np.all(np.isfinite(residual(params))):
+        raise FitError(f"{test.source}: the {model.name} model is not finite at its start")
+    return lmfit.minimize(residual, params, method="leastsq")
+
+
+def fit_creep(test, model="kv"):
+    """Fit ``model`` (a name of :data:`CREEP_MODELS`) to a :class:`CreepTest`."""
+    if model not in CREEP_MODELS:
+        raise InputError(f"unknown creep model {model!r}: choose one of "
+                         f"{', '.join(CREEP_MODELS)}", key="model")
+    spec = CREEP_MODELS[model]
+    n = len(test.t)
+    if n <= 2 * len(spec.fitted) + 2:
+        raise InputError(f"{n} samples are too few to fit the {model} model",
+                         file=test.source)
+    k0, b0 = _kv_guess(test)
+    kv = _minimize(CREEP_MODELS["kv"], test, {"k": k0, "b": b0})
+    if model == "kv":
+        result = kv
+    else:
+        start = {"k": kv.params["k"].value, "b": kv.params["b"].value,
+                 "duration": test.load_duration}
+        tries = [_minimize(spec, test, s) for s in _seeds(spec, start)]
+        result = min(tries, key=lambda r: (not r.success, r.chisqr))
+        if model == "kv2" and result.params["t_rel"].value > result.params["t_rel2"].value:
+            swapped = {"k": result.params["k2"].value, "b": result.params["b2"].value,
+                       "k2": result.params["k"].value, "b2": result.params["b"].value}
+            result = _minimize(spec, test, swapped)
+    return _creep_report(test, spec, result)
+
+
+def _creep_report(test, spec, result):
+    notes = []
+    residual = np.asarray(result.residual, dtype=float)
+    curve = test.x + residual
+    n = len(residual)
+    rss = float(residual @ residual)
+    tss = float(np.sum((test.x - test.x.mean()) ** 2))
+    converged = bool(result.success and result.errorbars)
+    parameters = {}
+    for p in spec.parameters:
+        lp = result.params[p.name]
+        parameters[p.name] = Param(float(lp.value), None if lp.stderr is None else
+                                   float(lp.stderr), p.unit)
+    correlations = {}
+    names = [p.name for p in spec.fitted]
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            r = (result.params[a].correl or {}).get(b)
+            correlations[f"{a},{b}"] = None if r is None else float(r)
+    aic, bic = information_criteria(rss, n, result.nvarys)
+    statistics = {"rmse": float(np.sqrt(rss / n)), "r2": float(1 - rss / tss) if tss else None,
+                  "aic": aic, "bic": bic, "n": int(n)}
+    if not result.success:
+        _warn(notes, f"{test.source}: the {spec.name} fit did not converge "
+                     f"({result.message}); its values are unreliable")
+    elif not result.errorbars:
+        _warn(notes, f"{test.source}: the {spec.name} fit found no standard errors "
+                     "(singular covariance): some parameters are not identifiable")
+    for p in spec.parameters:
+        if p.kind == "time" and parameters[p.name].value > test.load_duration:
+            _warn(notes, f"{test.source}: {p.name} = {parameters[p.name].value:.4g} s is longer "
+                         f"than the {test.load_duration:.4g} s under load, so the stiffness "
+                         "and damping are not separately identifiable: lengthen the test")
+    moduli = None
+    if test.specimen_height is not None and test.area is not None:
+        factor = test.specimen_height / test.area
+        moduli = {}
+        for p in spec.fitted:
+            if p.kind == "stiffness":
+                moduli[p.name.replace("k", "E", 1)] = parameters[p.name].scaled(factor, "Pa")
+            elif p.kind == "damping":
+                moduli[p.name.replace("b", "eta", 1)] = parameters[p.name].scaled(factor, "Pa s")
+    return CreepFit(test=test, model=spec, parameters=parameters, correlations=correlations,
+                    statistics=statistics, converged=converged, message=str(result.message),
+                    curve=curve, residual=residual, residual_tests=residual_structure(residual),
+                    moduli=moduli, warnings=notes)
+
+
+def population_summary(fits):
+    """Mean, sd (n-1), cv of each parameter over specimens, and their correlation."""
+    names = list(fits[0].parameters)
+    values = np.array([[f.parameters[name].value for name in names] for f in fits])
+    n = len(fits)
+    mean = values.mean(axis=0)
+    sd = values.std(axis=0, ddof=1) if n > 1 else np.full(len(names), np.nan)
+    summary = {"n_specimens": n, "parameters": {}}
+    for i, name in enumerate(names):
+        summary["parameters"][name] = {
+            "mean": float(mean[i]),
+            "sd": None if n < 2 else float(sd[i]),
+            "cv": None if n < 2 else float(sd[i] / mean[i]),
+            "unit": fits[0].parameters[name].unit,
+        }
+    if n >= 3:
+        corr = np.corrcoef(values, rowvar=False)
+        summary["correlation"] = {a: {b: float(corr[i, j]) for j, b in enumerate(names)}
+                                  for i, a in enumerate(names)}
+    return summary
+
+
+# --- friction ---------------------------------------------------------------------------
+
+FRICTION_FIT_MODELS = ("coulomb", "offset")
+
+
+def fit_friction(tests, model="coulomb"):
+    """Fit mu (and the offset with ``model="offset"``) to the pooled trials of ``tests``."""
+    if model not in FRICTION_FIT_MODELS:
+        raise InputError(f"unknown friction model {model!r}: choose coulomb or offset",
+                         key="model")
+    tests = list(tests)
+    normal = np.concatenate([t.normal for t in tests])
+    shear = np.concatenate([t.shear for t in tests])
+    n = len(normal)
+    n_params = 1 if model == "coulomb" else 2
+    if n <= n_params + 1:
+        raise InputError(f"{n} trials are too few to fit the {model} model",
+                         file=tests[0].source)
+    design = normal[:, None] if model == "coulomb" else sm.add_constant(normal, prepend=True)
+    result = sm.OLS(shear, design).fit()
+    mu_index = 0 if model == "coulomb" else 1
+    ci = result.conf_int(alpha=0.05)[mu_index]
+    mu = Param(float(result.params[mu_index]), float(result.bse[mu_index]), "1")
+    offset = None
+    if model == "offset":
+        offset = Param(float(result.params[0]), float(result.bse[0]), "N")
+    curve = design @ result.params
+    residual = shear - curve
+    rss = float(residual @ residual)
+    tss = float(np.sum((shear - shear.mean()) ** 2))
+    aic, bic = information_criteria(rss, n, n_params)
+    statistics = {"rmse": float(np.sqrt(rss / n)), "r2": float(1 - rss / tss) if tss else None,
+                  "aic": aic, "bic": bic, "n": int(n)}
+    notes = []
+    if not 0 < mu.value < 2:
+        _warn(notes, f"mu = {mu.value:.3g} is outside 0-2, implausible for fruit on fruit")
+    return FrictionFit(tests=tests, model=model, mu=mu, mu_ci95=(float(ci[0]), float(ci[1])),
+                       offset=offset, statistics=statistics,
+                       # ordered by load, so that a trend against load shows as runs
+                       residual_tests=residual_structure(residual[np.argsort(normal)]),
+                       normal=normal, shear=shear, curve=curve, warnings=notes)

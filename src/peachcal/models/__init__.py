@@ -1,0 +1,1 @@
+"""Constitutive laws as plain NumPy functions: creep compliances and friction."""

@@ -1,0 +1,91 @@
+"""Regenerate the shipped synthetic lab data in data/creep and data/friction.
+
+    python tools/make_data.py
+
+Everything here is synthetic, seeded (SEED below) and emulates the tests of
+Pinto & Ferraz (2018). Some creep specimens carry a physical effect that a plain
+Kelvin–Voigt fit misses; the files do not declare it, on purpose: finding it is
+the diagnosis' job. SPECIMENS below is the truth, for tests (tests/test_30_data.py).
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+from peachcal.synthetic import (PAPER_B, PAPER_FORCE, PAPER_K, PAPER_MU, creep_test,
+                                friction_test, write_creep_csv, write_friction_csv)
+
+SEED = 2018
+ROOT = Path(__file__).resolve().parents[1] / "data"
+
+#: sample id -> (effect carried, keyword arguments of synthetic.creep_test beyond k, b)
+SPECIMENS = {
+    "S01": (None, {}),
+    "S02": (None, {}),
+    "S03": ("instantaneous-elasticity", {"model": "kv-instant", "instant_share": 0.15}),
+    "S04": (None, {"baseline": 10.0, "recovery": 120.0}),
+    "S05": ("viscous-flow", {"model": "burgers", "flow_share": 0.08}),
+    "S06": (None, {"strain": True}),
+    "S07": ("load-ramp", {"ramp": 4.0}),
+    "S08": (None, {"baseline": 10.0, "recovery": 120.0}),
+}
+
+#: biological spread between specimens (log-normal coefficients of variation)
+CV_K, CV_T_REL = 0.15, 0.10
+NOISE_M, RESOLUTION_M = 2e-6, 1e-6
+
+
+def specimen_parameters(rng):
+    k = PAPER_K * rng.lognormal(-CV_K**2 / 2, CV_K)
+    t_rel = PAPER_B / PAPER_K * rng.lognormal(-CV_T_REL**2 / 2, CV_T_REL)
+    return k, k * t_rel
+
+
+def make_creep(rng):
+    out = ROOT / "creep"
+    out.mkdir(parents=True, exist_ok=True)
+    for i, (sample, (_effect, spec)) in enumerate(SPECIMENS.items()):
+        spec = dict(spec)
+        k, b = specimen_parameters(rng)
+        params = {"k": k, "b": b}
+        model = spec.pop("model", "kv")
+        if "instant_share" in spec:  # F/k_inst as a share of the total creep F/k_inst + F/k
+            share = spec.pop("instant_share")
+            params["k_inst"] = k * (1 - share) / share
+        if "flow_share" in spec:  # flow over 300 s as a share of F/k
+            params["b_flow"] = 300.0 * k / spec.pop("flow_share")
+        strain = spec.pop("strain", False)
+        test = creep_test(params, model=model, duration=300.0, rate=10.0, force=PAPER_FORCE,
+                          noise=NOISE_M, resolution=RESOLUTION_M, seed=SEED + i, **spec)
+        metadata = {
+            "sample_id": sample,
+            "source": f"synthetic, peachcal tools/make_data.py, seed {SEED + i}",
+            "cultivar": "BRS Rubimel (emulated)",
+            "specimen_height_m": "0.012",
+            "specimen_diameter_m": "0.010",
+            "temperature_C": "22",
+            "fruit_density_kg_m3": f"{rng.normal(1032.0, 15.0):.1f}",
+            "fruit_diameter_m": f"{rng.normal(0.05911, 0.03 * 0.05911):.5f}",
+        }
+        write_creep_csv(out / f"{sample}.csv", test, metadata=metadata, strain=strain)
+
+
+def make_friction():
+    out = ROOT / "friction"
+    out.mkdir(parents=True, exist_ok=True)
+    # 7 fillings of the upper frame (4 to 10 peaches of 0.111 +- 0.010 kg), 3 replicates each
+    rng = np.random.default_rng(SEED + 100)
+    fillings = np.array([rng.normal(0.111, 0.010, n).sum() for n in np.repeat(range(4, 11), 3)])
+    test = friction_test(mu=PAPER_MU, normal_mass=fillings, noise=0.05, seed=SEED)
+    write_friction_csv(out / "shear_box.csv", test, container_mass=0.050, tare=0.35,
+                       metadata={"source": f"synthetic, peachcal tools/make_data.py, seed {SEED}",
+                                 "method": "shear box, peaches in both frames; normal = peach "
+                                           "mass in the upper frame; shear = hanging mass at "
+                                           "first sliding (Pinto & Ferraz 2018)"})
+
+
+if __name__ == "__main__":
+    rng = np.random.default_rng(SEED)
+    make_creep(rng)
+    make_friction()
+    print(f"wrote {ROOT / 'creep'} and {ROOT / 'friction'}")
