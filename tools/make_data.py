@@ -12,8 +12,16 @@ from pathlib import Path
 
 import numpy as np
 
-from peachcal.synthetic import (PAPER_B, PAPER_FORCE, PAPER_K, PAPER_MU, creep_test,
-                                friction_test, write_creep_csv, write_friction_csv)
+from peachcal.synthetic import (
+    PAPER_B,
+    PAPER_FORCE,
+    PAPER_K,
+    PAPER_MU,
+    creep_test,
+    friction_test,
+    write_creep_csv,
+    write_friction_csv,
+)
 
 SEED = 2018
 ROOT = Path(__file__).resolve().parents[1] / "data"

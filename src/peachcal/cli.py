@@ -136,7 +136,8 @@ def fit_creep_cmd(files, model, out, as_json, plot):
 
 def _fmt(p, digits=4):
     err = "n/a" if p["stderr"] is None else f"{p['stderr']:.{digits}g}"
-    return f"{p['value']:.{digits}g} ± {err} {p['unit']}"
+    unit = "" if p["unit"] == "1" else f" {p['unit']}"
+    return f"{p['value']:.{digits}g} ± {err}{unit}"
 
 
 def _echo_creep(doc):

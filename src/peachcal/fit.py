@@ -14,7 +14,7 @@ import lmfit
 import numpy as np
 import statsmodels.api as sm
 from statsmodels.sandbox.stats.runs import runstest_1samp
-from statsmodels.stats.diagnostic import acorr_ljungbox
+from statsmodels.tsa.stattools import acf, q_stat
 
 from peachcal.errors import FitError, InputError, PeachcalWarning
 from peachcal.models.creep import CREEP_MODELS, creep_response
@@ -55,7 +55,8 @@ class Param:
 
 @dataclass(eq=False)
 class CreepFit:
-    """Result of fitting one creep test; ``curve`` and ``residual`` are [m] at test.t."""
+    """Result of fitting one creep test; ``curve`` (the fit) and ``residual`` (data - fit)
+    are [m] at test.t."""
 
     test: object
     model: object
@@ -114,7 +115,10 @@ def residual_structure(residual):
     if residual.size < 3 * LJUNG_BOX_LAG or np.ptp(residual) == 0:
         return {"structured": None, "runs_p": None, "ljung_box_p": None}
     _, runs_p = runstest_1samp(residual, cutoff=0.0)
-    lb_p = acorr_ljungbox(residual, lags=[LJUNG_BOX_LAG], return_df=True)["lb_pvalue"].iloc[0]
+    # Ljung–Box Q from an FFT autocorrelation: statsmodels' acorr_ljungbox correlates
+    # directly, O(n^2), which costs a second on a 100 000-point curve
+    _, lb_p = q_stat(acf(residual, nlags=LJUNG_BOX_LAG, fft=True)[1:], residual.size)
+    lb_p = lb_p[-1]
     return {"structured": bool(min(runs_p, lb_p) < STRUCTURE_ALPHA),
             "runs_p": float(runs_p), "ljung_box_p": float(lb_p)}
 
@@ -202,8 +206,8 @@ def fit_creep(test, model="kv"):
 
 def _creep_report(test, spec, result):
     notes = []
-    residual = np.asarray(result.residual, dtype=float)
-    curve = test.x + residual
+    curve = test.x + np.asarray(result.residual, dtype=float)  # lmfit's residual: fit - data
+    residual = test.x - curve
     n = len(residual)
     rss = float(residual @ residual)
     tss = float(np.sum((test.x - test.x.mean()) ** 2))

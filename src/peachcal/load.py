@@ -4,8 +4,8 @@ The file format is DESIGN.md §2. Every problem is an :class:`InputError` that
 names the file, the line (1-based, as an editor shows it) and the column or key.
 """
 
+import csv
 import hashlib
-import io
 import re
 from pathlib import Path
 
@@ -98,24 +98,20 @@ def read_table(path, allowed):
         raise InputError("empty file: no header row", file=path)
     while lines and not lines[-1].strip():
         lines.pop()
-    body = "\n".join(lines[header_index:])
-    try:
-        frame = pd.read_csv(io.StringIO(body), dtype=str, keep_default_na=False,
-                            skip_blank_lines=False, skipinitialspace=True)
-    except pd.errors.ParserError as exc:
-        message = re.sub(r"line (\d+)", lambda m: f"line {int(m.group(1)) + header_index}",
-                         str(exc).replace("Error tokenizing data. C error: ", ""))
-        raise InputError(message.strip(), file=path) from None
-    except pd.errors.EmptyDataError:
-        raise InputError("empty file: no header row", file=path) from None
+    rows = list(csv.reader(lines[header_index:], skipinitialspace=True))
+    header, rows = [name.strip() for name in rows[0]], rows[1:]
+    for i, row in enumerate(rows):
+        if len(row) != len(header):
+            raise InputError(f"expected {len(header)} fields, saw {len(row)}", file=path,
+                             row=header_index + 2 + i)
     first_data_line = header_index + 2
-    if frame.empty:
+    if not rows:
         raise InputError("no data rows after the header", file=path, row=header_index + 1)
+    frame = pd.DataFrame(rows, columns=range(len(header)), dtype=str)
 
     columns, raw_names = {}, {}
-    for name in frame.columns:
-        name = str(name).strip()
-        if not name or name.startswith("Unnamed:"):
+    for position, name in enumerate(header):
+        if not name:
             raise InputError("empty column name in the header", file=path, row=header_index + 1)
         quantity, factor = split_unit(name, file=path)
         if quantity not in allowed:
@@ -127,7 +123,7 @@ def read_table(path, allowed):
         if quantity in columns:
             raise InputError(f"{quantity} given twice ({raw_names[quantity]!r} and {name!r})",
                              file=path, row=header_index + 1, key=name)
-        raw = frame[name].str.strip() if frame[name].dtype == object else frame[name]
+        raw = frame[position].str.strip()
         values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
@@ -186,7 +182,7 @@ def read_creep_csv(path):
                              file=table.path, key="force_N")
         force = table.columns["force"]
         if np.any(force < 0):
-            raise InputError(f"negative force {force[force < 0][0]!r} N", file=table.path,
+            raise InputError(f"negative force {force[force < 0][0]:g} N", file=table.path,
                              row=_first_row(table, force < 0), key=table.raw_names["force"])
         step = False
     else:
@@ -205,7 +201,7 @@ def read_creep_csv(path):
     non_increasing = np.flatnonzero(np.diff(t) <= 0)
     if non_increasing.size:
         i = non_increasing[0] + 1
-        raise InputError(f"time must increase strictly: {t[i]!r} s after {t[i - 1]!r} s",
+        raise InputError(f"time must increase strictly: {t[i]:g} s after {t[i - 1]:g} s",
                          file=table.path, row=table.line_of(i), key=table.raw_names["time"])
     return CreepTest(t=t, x=x, force=force, step_load=step, source=table.path,
                      sha256=table.sha256, metadata=table.metadata, specimen_height=height,

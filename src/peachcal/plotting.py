@@ -1,19 +1,23 @@
-"""Figures of the fits. matplotlib is imported lazily and drawn off-screen (Agg);
-each function returns the PNG/PDF/SVG bytes so the caller can write them atomically."""
+"""Figures of the fits, as matplotlib ``Figure`` objects built without pyplot (no global
+state, no window; a notebook shows them inline once). matplotlib is imported lazily.
+:func:`figure_bytes` renders one to PNG/PDF/SVG bytes for an atomic write."""
 
 import io
 from pathlib import Path
 
-__all__ = ["creep_figure", "friction_figure", "figure_bytes"]
+__all__ = ["creep_figure", "figure_bytes", "friction_figure"]
 
 
-def _pyplot():
+def _figure(**kwargs):
+    from matplotlib.figure import Figure
+
+    return Figure(**kwargs)
+
+
+def _colors():
     import matplotlib
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
+    return matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
 def figure_bytes(fig, path):
@@ -21,16 +25,14 @@ def figure_bytes(fig, path):
     fmt = Path(path).suffix.lstrip(".").lower() or "png"
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt, dpi=130, bbox_inches="tight")
-    _pyplot().close(fig)
     return buf.getvalue()
 
 
 def creep_figure(fits):
     """Data and fitted curve of each specimen [mm], residual [µm] against time below."""
-    plt = _pyplot()
-    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 6.5),
-                                      gridspec_kw={"height_ratios": [2.2, 1]})
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    fig = _figure(figsize=(8, 6.5))
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
+    colors = _colors()
     for i, fit in enumerate(fits):
         c = colors[i % len(colors)]
         t = fit.test.t
@@ -56,9 +58,8 @@ def friction_figure(fit):
     """Shear against normal force with the fitted law; residuals below."""
     import numpy as np
 
-    plt = _pyplot()
-    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(6.5, 6),
-                                      gridspec_kw={"height_ratios": [2.2, 1]})
+    fig = _figure(figsize=(6.5, 6))
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
     order = np.argsort(fit.normal)
     top.plot(fit.normal, fit.shear, "o", ms=4, label="trials")
     n_line = np.linspace(0, fit.normal.max() * 1.05, 50)

@@ -42,8 +42,8 @@ class CreepTest:
         bad = np.flatnonzero(np.diff(self.t) <= 0)
         if bad.size:
             raise InputError(
-                f"time must increase strictly (t = {self.t[bad[0] + 1]!r} s follows "
-                f"t = {self.t[bad[0]]!r} s at data row {bad[0] + 2})",
+                f"time must increase strictly (t = {self.t[bad[0] + 1]:g} s follows "
+                f"t = {self.t[bad[0]]:g} s at data row {bad[0] + 2})",
                 file=self.source,
                 key="time",
             )

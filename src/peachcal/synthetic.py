@@ -99,7 +99,9 @@ def write_creep_csv(path, test, *, metadata=None, strain=False):
     meta = dict(metadata or {})
     if test.step_load:
         meta["force_N"] = f"{test.force[0]:g}"
-    header, rows, formats = ["time_s"], [test.t], ["%.2f"]
+    # enough decimals to keep the sampling interval, at least two
+    decimals = max(2, int(np.ceil(-np.log10(np.min(np.diff(test.t))) - 1e-6)) + 1)
+    header, rows, formats = ["time_s"], [test.t], [f"%.{decimals}f"]
     if strain:
         meta.setdefault("specimen_height_m", f"{test.specimen_height:g}")
         header.append("strain")

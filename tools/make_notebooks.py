@@ -1,0 +1,105 @@
+"""Write the notebooks in notebooks/ from the cell sources below (unexecuted; CI
+executes them with nbmake). Edit here, then run ``python tools/make_notebooks.py``."""
+
+from pathlib import Path
+
+import nbformat as nbf
+
+ROOT = Path(__file__).resolve().parents[1] / "notebooks"
+
+LAB_FITS = [
+    ("md", """# 01 — Lab fits: creep and shear-box friction
+
+From the two lab tests of Pinto & Ferraz (2018) to contact parameters with honest
+standard errors and one `params.yaml`.
+
+The shipped lab files are **synthetic** (made by `tools/make_data.py`, seed 2018,
+emulating the paper's tests: 2.5 N on a 12 × 10 mm cylinder of flesh, 300 s at
+10 Hz, and a shear box in the paper's raw-mass form). Some creep specimens carry a
+physical effect a plain Kelvin–Voigt fit misses; the files do not say which."""),
+    ("code", """import tempfile
+from pathlib import Path
+
+import pandas as pd
+
+from peachcal import export, plotting
+from peachcal.demo import shipped_data_dir
+from peachcal.fit import fit_creep, fit_friction
+from peachcal.load import read_creep_csv, read_friction_csv
+
+data = shipped_data_dir()
+sorted(p.name for p in (data / "creep").glob("*.csv"))"""),
+    ("md", """## Creep: the Kelvin–Voigt model of the paper
+
+x(t) = F/k · (1 − exp(−t/t_rel)), t_rel = b/k. A file with a `force_N` column is
+fitted by Boltzmann superposition of the model's creep compliance over the real
+load history (baseline, ramp, hold, recovery), not as a step."""),
+    ("code", """tests = [read_creep_csv(p) for p in sorted((data / "creep").glob("*.csv"))]
+fits = [fit_creep(t, "kv") for t in tests]
+table = pd.DataFrame([{
+    "specimen": f.test.sample_id,
+    "load": "step" if f.test.step_load else "history",
+    "k [N/m]": f.parameters["k"].value, "se k": f.parameters["k"].stderr,
+    "b [N s/m]": f.parameters["b"].value, "se b": f.parameters["b"].stderr,
+    "t_rel [s]": f.parameters["t_rel"].value,
+    "corr(k,b)": f.correlations["k,b"],
+    "E [kPa]": f.moduli["E"].value / 1e3,
+    "RMSE [µm]": f.statistics["rmse"] * 1e6,
+    "structured": f.residual_tests["structured"],
+} for f in fits])
+table.round(4)"""),
+    ("code", "plotting.creep_figure(fits)"),
+    ("md", """Three residuals are structured (runs and Ljung–Box tests, p < 0.01) and two
+orders of magnitude above the 2 µm sensor noise: the plain KV contact misses
+something in those specimens. The richer models fit on request; here the
+information criteria of each model on each structured specimen (lower is
+better). Choosing between them automatically, and naming the effect, is the
+diagnosis (a later stage)."""),
+    ("code", """rows = []
+for t, f in zip(tests, fits):
+    if not f.residual_tests["structured"]:
+        continue
+    for model in ("kv", "kv-instant", "burgers", "kv2"):
+        g = fit_creep(t, model)
+        rows.append({"specimen": t.sample_id, "model": model, "AIC": g.statistics["aic"],
+                     "RMSE [µm]": g.statistics["rmse"] * 1e6,
+                     "structured": g.residual_tests["structured"]})
+pd.DataFrame(rows).round(2)"""),
+    ("md", "## Population: the biological spread across specimens"),
+    ("code", """doc = export.creep_document(fits)
+pd.DataFrame(doc["population"]["parameters"]).T"""),
+    ("md", """## Shear-box friction
+
+Coulomb F = mu·N by regression through the origin, from the raw masses of the
+paper's method (peach mass in the upper frame; mass in the hanging container,
+plus the container, minus the tare that moves the empty frame)."""),
+    ("code", """friction = fit_friction([read_friction_csv(data / "friction" / "shear_box.csv")])
+print(f"mu = {friction.mu.value:.4f} ± {friction.mu.stderr:.4f}, "
+      f"95 % CI {friction.mu_ci95[0]:.4f}–{friction.mu_ci95[1]:.4f} (the paper: 0.512)")
+plotting.friction_figure(friction)"""),
+    ("md", "## One params.yaml for every later step"),
+    ("code", """out = Path(tempfile.mkdtemp()) / "params.yaml"
+params = export.merge_params(out, {"creep": doc, "fruit": export.fruit_section(tests)})
+export.write_atomic(out, export.dump_yaml(params))
+params = export.merge_params(out, {"friction": export.friction_document(friction)})
+export.write_atomic(out, export.dump_yaml(params))
+loaded = export.load_params(out)
+assert loaded == params
+print(list(loaded))
+print(export.dump_yaml({"creep": {"parameters": loaded["creep"]["parameters"]}}))"""),
+]
+
+
+def build(cells):
+    nb = nbf.v4.new_notebook()
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    nb.cells = [nbf.v4.new_markdown_cell(src) if kind == "md" else nbf.v4.new_code_cell(src)
+                for kind, src in cells]
+    return nb
+
+
+if __name__ == "__main__":
+    ROOT.mkdir(exist_ok=True)
+    nbf.write(build(LAB_FITS), ROOT / "01_lab_fits.ipynb")
+    print(f"wrote {ROOT / '01_lab_fits.ipynb'}")
