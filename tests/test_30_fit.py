@@ -161,3 +161,20 @@ def test_residual_structure_ljung_box_is_statsmodels():
     r[1:] += 0.08 * r[:-1]
     expected = acorr_ljungbox(r, lags=[10]).lb_pvalue.iloc[0]
     assert residual_structure(r)["ljung_box_p"] == pytest.approx(expected, rel=1e-9)
+
+
+def test_non_convergence_is_reported_not_raised(monkeypatch):
+    import lmfit
+
+    import peachcal.fit as fit_module
+
+    real = lmfit.minimize
+
+    def starved(*args, **kwargs):
+        return real(*args, **{**kwargs, "max_nfev": 2})
+
+    monkeypatch.setattr(fit_module.lmfit, "minimize", starved)
+    test = creep_test(PAPER, seed=11)
+    with pytest.warns(PeachcalWarning, match="did not converge"):
+        fit = fit_creep(test, "kv")
+    assert not fit.converged
