@@ -1,0 +1,563 @@
+"""Numba kernels of the DEM: the only module that imports numba.
+
+Flat float64/int64 arrays in SI, written in place; no Python objects, no I/O, no
+exceptions: :func:`advance` returns a status code and ``run.py`` raises.
+
+The scheme (derived in docs/dem.md) is semi-implicit Euler with the dashpots
+implicit. Each step solves, for the velocities u+ of all free degrees of
+freedom (sphere translations and rotations, loaded walls),
+
+    (M + dt C) u+ = M u + dt F(x, t+dt),        x+ = x + dt u+,
+
+where F holds gravity, loads, and the contact springs at the current positions
+(explicit), and C collects every contact dashpot (implicit), so that the
+stiff velocity mode of a contact with c*dt >> m is damped in one step instead
+of blowing up. The system is symmetric positive definite and solved matrix-free
+by Jacobi-preconditioned conjugate gradients, warm-started from an extrapolated
+velocity. Clipped normal forces (the dashpot never pulls) and Coulomb sliding are
+found by re-solving with the contact states the solution implies.
+
+Contact slots are dense: one per sphere pair (i < j) and one per sphere–wall
+pair, so history (shear force, flow, second KV element) lives in fixed arrays.
+That is O(n^2) in memory and detection, right for the tens of fruits of a box.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+OK, NONFINITE, EXCESSIVE_OVERLAP, SOLVER_FAILED, STEP_TOO_LARGE = 0, 1, 2, 3, 4
+
+# wall kinds
+FIXED, SINE, TRACE, LOADED = 0, 1, 2, 3
+# contact states
+INACTIVE, STICK, SLIP, CLIPPED = 0, 1, 2, 3
+# columns of the law table
+KN, CN, KS, CS, MU, K_INST, KN2, CN2, C_FLOW = range(9)
+
+#: relative force imbalance at which the velocity solve stops (of the force scale)
+SOLVE_RTOL = 1e-10
+MAX_CG_ITERATIONS = 400
+MAX_STATE_PASSES = 6
+#: largest overlap and largest move in one step, as shares of the radius
+MAX_OVERLAP_SHARE = 0.5
+MAX_MOVE_SHARE = 0.2
+#: a gap below this share of the radius is round-off: the bodies touch
+TOUCH_TOLERANCE = 1e-9
+
+
+@njit(cache=True)
+def _table(tab_t, tab_v, n, t, column):
+    """Linear interpolation in row ``column`` of a padded table, held at its ends."""
+    if n == 0:
+        return 0.0
+    if t <= tab_t[0]:
+        return tab_v[0, column]
+    if t >= tab_t[n - 1]:
+        return tab_v[n - 1, column]
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if tab_t[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    f = (t - tab_t[lo]) / (tab_t[hi] - tab_t[lo])
+    return tab_v[lo, column] * (1.0 - f) + tab_v[hi, column] * f
+
+
+@njit(cache=True)
+def wall_displacement(w, t, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t, w_tab_v,
+                      w_tab_n, w_s, out):
+    """Displacement of wall ``w`` from its reference point at time t [m], into ``out``."""
+    kind = w_kind[w]
+    for d in range(3):
+        out[d] = 0.0
+    if kind == SINE:
+        omega = 2.0 * math.pi * w_freq[w]
+        g = math.sin(omega * t + w_phase[w]) - math.sin(w_phase[w])
+        for d in range(3):
+            out[d] = w_amp[w, d] * g
+    elif kind == TRACE:
+        for d in range(3):
+            out[d] = _table(w_tab_t[w], w_tab_v[w], w_tab_n[w], t, d)
+    elif kind == LOADED:
+        for d in range(3):
+            out[d] = w_s[w] * w_normal[w, d]
+
+
+@njit(cache=True)
+def _cross(a0, a1, a2, b0, b1, b2, out):
+    out[0] = a1 * b2 - a2 * b1
+    out[1] = a2 * b0 - a0 * b2
+    out[2] = a0 * b1 - a1 * b0
+
+
+@njit(cache=True)
+def _relative_velocity(c, u, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb, vwall,
+                       out, tmp):
+    """Velocity of body a relative to body b at contact c, from the DOF vector u
+    (prescribed wall velocities included)."""
+    a, b = slot_a[c], slot_b[c]
+    ia = 6 * a
+    # rotational part: (l_a w_a + l_b w_b) x n
+    r0 = la[c] * u[ia + 3]
+    r1 = la[c] * u[ia + 4]
+    r2 = la[c] * u[ia + 5]
+    for d in range(3):
+        out[d] = u[ia + d]
+    if slot_wall[c]:
+        if w_kind[b] == LOADED:
+            s_dot = u[6 * n_s + b]
+            for d in range(3):
+                out[d] -= s_dot * nrm[c, d]
+        else:
+            for d in range(3):
+                out[d] -= vwall[c, d]
+    else:
+        ib = 6 * b
+        for d in range(3):
+            out[d] -= u[ib + d]
+        r0 += lb[c] * u[ib + 3]
+        r1 += lb[c] * u[ib + 4]
+        r2 += lb[c] * u[ib + 5]
+    _cross(r0, r1, r2, nrm[c, 0], nrm[c, 1], nrm[c, 2], tmp)
+    for d in range(3):
+        out[d] -= tmp[d]
+
+
+@njit(cache=True)
+def _scatter(c, f, scale, y, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb, tmp):
+    """y += scale * (generalised force of the contact force f [on a] on every DOF)."""
+    a, b = slot_a[c], slot_b[c]
+    ia = 6 * a
+    _cross(nrm[c, 0], nrm[c, 1], nrm[c, 2], f[0], f[1], f[2], tmp)  # n x f
+    for d in range(3):
+        y[ia + d] += scale * f[d]
+        y[ia + 3 + d] -= scale * la[c] * tmp[d]
+    if slot_wall[c]:
+        if w_kind[b] == LOADED:
+            y[6 * n_s + b] -= scale * (f[0] * nrm[c, 0] + f[1] * nrm[c, 1] + f[2] * nrm[c, 2])
+    else:
+        ib = 6 * b
+        for d in range(3):
+            y[ib + d] -= scale * f[d]
+            y[ib + 3 + d] -= scale * lb[c] * tmp[d]
+
+
+@njit(cache=True)
+def _apply(u, y, dt, n_s, mass_dof, free, active, n_active, slot_a, slot_b, slot_wall,
+           w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, w, f, tmp):
+    """y = (M + dt C) u on the free DOFs (prescribed wall velocities excluded)."""
+    for k in range(u.shape[0]):
+        y[k] = mass_dof[k] * u[k]
+    for q in range(n_active):
+        c = active[q]
+        _relative_velocity(c, u, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
+                           zero_wall, w, tmp)
+        wn = w[0] * nrm[c, 0] + w[1] * nrm[c, 1] + w[2] * nrm[c, 2]
+        for d in range(3):
+            wt = w[d] - wn * nrm[c, d]
+            f[d] = -b_eff[c] * wn * nrm[c, d] - cs_eff[c] * wt
+        _scatter(c, f, -dt, y, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb, tmp)
+    for k in range(u.shape[0]):
+        if free[k] == 0.0:
+            y[k] = u[k]
+
+
+@njit(cache=True)
+def _solve(u, rhs, dt, n_s, mass_dof, free, diag, active, n_active, slot_a, slot_b,
+           slot_wall, w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, tol, scratch, w, f,
+           tmp):
+    """Jacobi-preconditioned CG for (M + dt C) u = rhs, u warm-started. Returns the
+    number of iterations, or -1 without convergence."""
+    r, z, p, ap = scratch[0], scratch[1], scratch[2], scratch[3]
+    _apply(u, ap, dt, n_s, mass_dof, free, active, n_active, slot_a, slot_b, slot_wall,
+           w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, w, f, tmp)
+    rz = 0.0
+    rmax = 0.0
+    for k in range(u.shape[0]):
+        r[k] = (rhs[k] - ap[k]) * free[k]
+        z[k] = r[k] / diag[k]
+        p[k] = z[k]
+        rz += r[k] * z[k]
+        rmax = max(rmax, abs(r[k]))
+    it = 0
+    while rmax > tol:
+        if it >= MAX_CG_ITERATIONS:
+            return -1
+        _apply(p, ap, dt, n_s, mass_dof, free, active, n_active, slot_a, slot_b, slot_wall,
+               w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, w, f, tmp)
+        pap = 0.0
+        for k in range(u.shape[0]):
+            pap += p[k] * ap[k]
+        if pap <= 0.0:
+            return -1
+        alpha = rz / pap
+        rz_new = 0.0
+        rmax = 0.0
+        for k in range(u.shape[0]):
+            u[k] += alpha * p[k]
+            r[k] -= alpha * ap[k]
+            z[k] = r[k] / diag[k]
+            rz_new += r[k] * z[k]
+            rmax = max(rmax, abs(r[k]))
+        beta = rz_new / rz
+        rz = rz_new
+        for k in range(u.shape[0]):
+            p[k] = z[k] + beta * p[k]
+        it += 1
+    return it
+
+
+@njit(cache=True)
+def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ext_force,
+            gravity, w_point, w_normal, w_kind, w_amp, w_freq, w_phase, w_tab_t, w_tab_v,
+            w_tab_n, w_mass, w_s, w_sdot, mat_s, mat_w, law_index, laws, slot_a, slot_b,
+            slot_wall, state, shear, delta2, dflow, fprev, u_prev, energy, counters):
+    """Advance the scene ``n_steps`` steps of ``dt`` [s] in place.
+
+    time : (1,) current time [s]; pos, vel, angvel : (n, 3); radius, mass, inertia :
+    (n,); free : (6 n + nw,) 1 for a free DOF, 0 for a blocked one (held at zero
+    velocity); ext_force : (n, 3) constant loads [N]; gravity : (3,) [m/s^2].
+    Walls: w_point, w_normal (unit, into the domain) : (nw, 3); w_kind : (nw,) FIXED,
+    SINE (w_amp (nw, 3) [m], w_freq [Hz], w_phase [rad]), TRACE (displacement table
+    w_tab_t (nw, L), w_tab_v (nw, L, 3), w_tab_n lengths) or LOADED (mass w_mass [kg],
+    load [N] along the normal in column 0 of the table, position w_s and velocity
+    w_sdot along the normal). Laws: (nl, 9) rows picked by law_index[mat_a, mat_b].
+    Slots: slot_a, slot_b, slot_wall; their state, shear force (ns, 3) [N] on a,
+    second-element overlap delta2, flow dflow [m] and last normal force fprev [N].
+    u_prev : (6 n + nw,) the DOF velocities one step back (for the warm start).
+    energy : (4,) kinetic, elastic, gravity potential [J] and work put in so far.
+    counters : (3,) steps done, CG iterations, largest state passes.
+    Returns OK or an error status; the state is then that of the failed step.
+    """
+    n_s = pos.shape[0]
+    n_w = w_point.shape[0]
+    n_dof = 6 * n_s + n_w
+    n_slots = slot_a.shape[0]
+
+    mass_dof = np.empty(n_dof)
+    for i in range(n_s):
+        for d in range(3):
+            mass_dof[6 * i + d] = mass[i]
+            mass_dof[6 * i + 3 + d] = inertia[i]
+    for j in range(n_w):
+        mass_dof[6 * n_s + j] = w_mass[j] if w_kind[j] == LOADED else 1.0
+
+    u = np.empty(n_dof)
+    rhs = np.empty(n_dof)
+    diag = np.empty(n_dof)
+    scratch = np.empty((4, n_dof))
+    active = np.empty(n_slots, dtype=np.int64)
+    nrm = np.zeros((n_slots, 3))
+    la = np.zeros(n_slots)
+    lb = np.zeros(n_slots)
+    delta = np.zeros(n_slots)
+    a_expl = np.zeros(n_slots)
+    b_full = np.zeros(n_slots)
+    b_eff = np.zeros(n_slots)
+    cs_eff = np.zeros(n_slots)
+    f_tan = np.zeros((n_slots, 3))
+    vwall = np.zeros((n_slots, 3))
+    zero_wall = np.zeros((n_slots, 3))
+    trial_state = np.zeros(n_slots, dtype=np.int64)
+    wdisp0 = np.zeros((n_w, 3))
+    wdisp1 = np.zeros((n_w, 3))
+    w = np.zeros(3)
+    f = np.zeros(3)
+    tmp = np.zeros(3)
+    tmp2 = np.zeros(3)
+
+    for step in range(n_steps):
+        t0 = time[0]
+        t1 = t0 + dt
+        # --- walls: position now, mean velocity over the step -----------------------
+        for j in range(n_w):
+            wall_displacement(j, t0, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t,
+                              w_tab_v, w_tab_n, w_s, wdisp0[j])
+            wall_displacement(j, t1, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t,
+                              w_tab_v, w_tab_n, w_s, wdisp1[j])
+
+        # --- contacts: geometry and the explicit parts of their forces ---------------
+        n_active = 0
+        force_scale = 0.0
+        for i in range(n_s):
+            force_scale = max(force_scale, mass[i] * math.sqrt(
+                gravity[0] ** 2 + gravity[1] ** 2 + gravity[2] ** 2))
+            force_scale = max(force_scale, math.sqrt(
+                ext_force[i, 0] ** 2 + ext_force[i, 1] ** 2 + ext_force[i, 2] ** 2))
+        for j in range(n_w):
+            if w_kind[j] == LOADED:
+                force_scale = max(force_scale, abs(_table(w_tab_t[j], w_tab_v[j], w_tab_n[j],
+                                                          t1, 0)))
+        for c in range(n_slots):
+            a, b = slot_a[c], slot_b[c]
+            if slot_wall[c]:
+                h = 0.0
+                for d in range(3):
+                    h += (pos[a, d] - w_point[b, d] - wdisp0[b, d]) * w_normal[b, d]
+                dl = radius[a] - h
+                for d in range(3):
+                    nrm[c, d] = w_normal[b, d]
+                    vwall[c, d] = (wdisp1[b, d] - wdisp0[b, d]) / dt
+                law = laws[law_index[mat_s[a], mat_w[b]]]
+                la[c] = radius[a] - 0.5 * dl
+                lb[c] = 0.0
+            else:
+                dist2 = 0.0
+                for d in range(3):
+                    dist2 += (pos[a, d] - pos[b, d]) ** 2
+                dist = math.sqrt(dist2)
+                dl = radius[a] + radius[b] - dist
+                if dl >= -TOUCH_TOLERANCE * radius[a]:
+                    for d in range(3):
+                        nrm[c, d] = (pos[a, d] - pos[b, d]) / dist
+                law = laws[law_index[mat_s[a], mat_s[b]]]
+                la[c] = radius[a] - 0.5 * dl
+                lb[c] = radius[b] - 0.5 * dl
+            delta[c] = dl
+            # touching counts as a contact (to round-off), so that a load applied to
+            # bodies placed in contact meets the dashpot at once, whatever the step
+            if dl < -TOUCH_TOLERANCE * radius[a]:
+                # apart: no force, no shear history; the second KV element recovers,
+                # the flow (a permanent dent) stays
+                if state[c] != INACTIVE:
+                    state[c] = INACTIVE
+                    fprev[c] = 0.0
+                    for d in range(3):
+                        shear[c, d] = 0.0
+                if law[CN2] > 0.0 or law[KN2] > 0.0:
+                    delta2[c] = law[CN2] * delta2[c] / dt / (law[CN2] / dt + law[KN2])
+                continue
+            rmin = radius[a] if slot_wall[c] else min(radius[a], radius[b])
+            if dl > MAX_OVERLAP_SHARE * rmin:
+                return EXCESSIVE_OVERLAP
+            if state[c] == INACTIVE:
+                state[c] = STICK
+            active[n_active] = c
+            n_active += 1
+            # normal: the series chain eliminated by backward Euler (docs/dem.md §2);
+            # a plain KV contact gives a = kn * delta and b = cn exactly (YADE's law)
+            kn, cn = law[KN], law[CN]
+            k_inst, kn2, cn2, c_flow = law[K_INST], law[KN2], law[CN2], law[C_FLOW]
+            d_inst = fprev[c] / k_inst if k_inst > 0.0 else 0.0
+            d1 = dl - d_inst - delta2[c] - dflow[c]
+            den = 1.0
+            num = kn * d1
+            if k_inst > 0.0:
+                den += cn / (k_inst * dt)
+                num += cn * fprev[c] / (k_inst * dt)
+            if kn2 > 0.0 or cn2 > 0.0:
+                den += cn / (cn2 + dt * kn2)
+                num += cn * kn2 * delta2[c] / (cn2 + dt * kn2)
+            if c_flow > 0.0:
+                den += cn / c_flow
+            a_expl[c] = num / den
+            b_full[c] = cn / den
+            force_scale = max(force_scale, abs(a_expl[c]))
+            # shear: the stored elastic force turned into the new tangent plane
+            sn = shear[c, 0] * nrm[c, 0] + shear[c, 1] * nrm[c, 1] + shear[c, 2] * nrm[c, 2]
+            old = math.sqrt(shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2)
+            for d in range(3):
+                shear[c, d] -= sn * nrm[c, d]
+            new = math.sqrt(shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2)
+            if new > 0.0:
+                for d in range(3):
+                    shear[c, d] *= old / new
+            if state[c] == SLIP:
+                # slip force from the last normal force, along the shear force
+                for d in range(3):
+                    f_tan[c, d] = shear[c, d]
+            trial_state[c] = state[c]
+
+        # --- velocity solve, repeated until the contact states agree ------------------
+        # warm start: the velocity extrapolated from the last two steps
+        for i in range(n_s):
+            for d in range(3):
+                u[6 * i + d] = vel[i, d]
+                u[6 * i + 3 + d] = angvel[i, d]
+        for j in range(n_w):
+            u[6 * n_s + j] = w_sdot[j] if w_kind[j] == LOADED else 0.0
+        for k in range(n_dof):
+            v_now = u[k]
+            u[k] = (2.0 * v_now - u_prev[k]) * free[k]
+            u_prev[k] = v_now
+        tol = SOLVE_RTOL * max(force_scale, 1e-30) * dt
+        passes = 0
+        while True:
+            passes += 1
+            for k in range(n_dof):
+                rhs[k] = mass_dof[k] * u_prev[k]
+                diag[k] = mass_dof[k]
+            for i in range(n_s):
+                for d in range(3):
+                    rhs[6 * i + d] += dt * (mass[i] * gravity[d] + ext_force[i, d])
+            for j in range(n_w):
+                if w_kind[j] == LOADED:
+                    load = _table(w_tab_t[j], w_tab_v[j], w_tab_n[j], t1, 0)
+                    g_n = (gravity[0] * w_normal[j, 0] + gravity[1] * w_normal[j, 1]
+                           + gravity[2] * w_normal[j, 2])
+                    rhs[6 * n_s + j] += dt * (load + w_mass[j] * g_n)
+            for q in range(n_active):
+                c = active[q]
+                st = trial_state[c]
+                law = laws[law_index[mat_s[slot_a[c]],
+                                     mat_w[slot_b[c]] if slot_wall[c] else mat_s[slot_b[c]]]]
+                if st == CLIPPED:
+                    b_eff[c] = 0.0
+                    cs_eff[c] = 0.0
+                    continue
+                b_eff[c] = b_full[c]
+                cs_eff[c] = law[CS] if st == STICK else 0.0
+                # explicit force on a: normal spring part and shear (elastic or slip)
+                for d in range(3):
+                    f[d] = a_expl[c] * nrm[c, d] + (shear[c, d] if st == STICK else f_tan[c, d])
+                # prescribed wall velocity: its drag through the dashpots is known
+                if slot_wall[c] and w_kind[slot_b[c]] != LOADED:
+                    vn = (vwall[c, 0] * nrm[c, 0] + vwall[c, 1] * nrm[c, 1]
+                          + vwall[c, 2] * nrm[c, 2])
+                    for d in range(3):
+                        f[d] += b_eff[c] * vn * nrm[c, d] + cs_eff[c] * (vwall[c, d]
+                                                                         - vn * nrm[c, d])
+                _scatter(c, f, dt, rhs, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
+                         tmp)
+                # Jacobi preconditioner: the diagonal of dt C
+                a, b = slot_a[c], slot_b[c]
+                for d in range(3):
+                    n2 = nrm[c, d] ** 2
+                    tr = dt * (b_eff[c] * n2 + cs_eff[c] * (1.0 - n2))
+                    rot = dt * cs_eff[c] * (1.0 - n2)
+                    diag[6 * a + d] += tr
+                    diag[6 * a + 3 + d] += rot * la[c] ** 2
+                    if not slot_wall[c]:
+                        diag[6 * b + d] += tr
+                        diag[6 * b + 3 + d] += rot * lb[c] ** 2
+                if slot_wall[c] and w_kind[b] == LOADED:
+                    diag[6 * n_s + b] += dt * b_eff[c]
+            iterations = _solve(u, rhs, dt, n_s, mass_dof, free, diag, active, n_active,
+                                slot_a, slot_b, slot_wall, w_kind, nrm, la, lb, b_eff, cs_eff,
+                                zero_wall, tol, scratch, w, f, tmp)
+            if iterations < 0:
+                return SOLVER_FAILED
+            counters[1] += iterations
+            # contact states implied by u+: clipped normal force, Coulomb sliding
+            changed = False
+            for q in range(n_active):
+                c = active[q]
+                law = laws[law_index[mat_s[slot_a[c]],
+                                     mat_w[slot_b[c]] if slot_wall[c] else mat_s[slot_b[c]]]]
+                _relative_velocity(c, u, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
+                                   vwall, w, tmp)
+                wn = w[0] * nrm[c, 0] + w[1] * nrm[c, 1] + w[2] * nrm[c, 2]
+                fn = a_expl[c] - b_full[c] * wn
+                if fn < 0.0:
+                    new_state = CLIPPED
+                else:
+                    limit = law[MU] * fn
+                    trial = 0.0
+                    for d in range(3):
+                        tmp2[d] = shear[c, d] - law[KS] * dt * (w[d] - wn * nrm[c, d])
+                        trial += tmp2[d] ** 2
+                    trial = math.sqrt(trial)
+                    if trial > limit:
+                        new_state = SLIP
+                        for d in range(3):
+                            f_tan[c, d] = tmp2[d] * (limit / trial) if trial > 0.0 else 0.0
+                    else:
+                        new_state = STICK
+                if new_state != trial_state[c]:
+                    changed = True
+                    trial_state[c] = new_state
+            if not changed or passes >= MAX_STATE_PASSES:
+                break
+        counters[2] = max(counters[2], passes)
+
+        # --- update: positions, contact histories, energy -----------------------------
+        work = 0.0
+        for i in range(n_s):
+            move2 = 0.0
+            for d in range(3):
+                v = u[6 * i + d]
+                work += dt * ext_force[i, d] * v
+                vel[i, d] = v
+                angvel[i, d] = u[6 * i + 3 + d]
+                pos[i, d] += dt * v
+                move2 += (dt * v) ** 2
+            if not math.isfinite(move2):
+                return NONFINITE
+            if math.sqrt(move2) > MAX_MOVE_SHARE * radius[i]:
+                return STEP_TOO_LARGE
+        for j in range(n_w):
+            if w_kind[j] == LOADED:
+                w_sdot[j] = u[6 * n_s + j]
+                work += dt * _table(w_tab_t[j], w_tab_v[j], w_tab_n[j], t1, 0) * w_sdot[j]
+                w_s[j] += dt * w_sdot[j]
+        elastic = 0.0
+        for q in range(n_active):
+            c = active[q]
+            law = laws[law_index[mat_s[slot_a[c]],
+                                 mat_w[slot_b[c]] if slot_wall[c] else mat_s[slot_b[c]]]]
+            st = trial_state[c]
+            _relative_velocity(c, u, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
+                               vwall, w, tmp)
+            wn = w[0] * nrm[c, 0] + w[1] * nrm[c, 1] + w[2] * nrm[c, 2]
+            fn = 0.0 if st == CLIPPED else a_expl[c] - b_full[c] * wn
+            for d in range(3):
+                if st == STICK:
+                    shear[c, d] -= law[KS] * dt * (w[d] - wn * nrm[c, d])
+                elif st == SLIP:
+                    shear[c, d] = f_tan[c, d]
+                else:
+                    shear[c, d] = 0.0
+            if st == SLIP:
+                # the slip force scaled to the final normal force
+                mag = math.sqrt(shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2)
+                if mag > 0.0:
+                    for d in range(3):
+                        shear[c, d] *= law[MU] * fn / mag
+            if law[CN2] > 0.0 or law[KN2] > 0.0:
+                delta2[c] = (law[CN2] * delta2[c] / dt + fn) / (law[CN2] / dt + law[KN2])
+            if law[C_FLOW] > 0.0:
+                dflow[c] += dt * fn / law[C_FLOW]
+            fprev[c] = fn
+            state[c] = st
+            # power of a prescribed wall on the sphere it pushes
+            if slot_wall[c] and w_kind[slot_b[c]] != LOADED:
+                for d in range(3):
+                    tot = fn * nrm[c, d] + shear[c, d]
+                    if st == STICK:
+                        tot -= law[CS] * (w[d] - wn * nrm[c, d])
+                    work += dt * tot * vwall[c, d]
+            d1 = delta[c] + dt * (-wn) - (fn / law[K_INST] if law[K_INST] > 0.0 else 0.0) \
+                - delta2[c] - dflow[c]
+            elastic += 0.5 * law[KN] * d1 * d1
+            if law[K_INST] > 0.0:
+                elastic += 0.5 * fn * fn / law[K_INST]
+            if law[KN2] > 0.0:
+                elastic += 0.5 * law[KN2] * delta2[c] ** 2
+            if law[KS] > 0.0:
+                elastic += 0.5 * (shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2) \
+                    / law[KS]
+        kinetic = 0.0
+        potential = 0.0
+        for i in range(n_s):
+            for d in range(3):
+                kinetic += 0.5 * mass[i] * vel[i, d] ** 2 + 0.5 * inertia[i] * angvel[i, d] ** 2
+                potential -= mass[i] * gravity[d] * pos[i, d]
+        for j in range(n_w):
+            if w_kind[j] == LOADED:
+                kinetic += 0.5 * w_mass[j] * w_sdot[j] ** 2
+                g_n = (gravity[0] * w_normal[j, 0] + gravity[1] * w_normal[j, 1]
+                       + gravity[2] * w_normal[j, 2])
+                potential -= w_mass[j] * g_n * w_s[j]
+        energy[0] = kinetic
+        energy[1] = elastic
+        energy[2] = potential
+        energy[3] += work
+        if not (math.isfinite(kinetic) and math.isfinite(elastic)):
+            return NONFINITE
+        time[0] = t1
+        counters[0] += 1
+    return OK

@@ -1,0 +1,88 @@
+"""Drive the kernels: validate, step in chunks, check the status and the energy
+balance, and raise a clear :class:`SimulationError` instead of writing garbage."""
+
+import math
+import time as wallclock
+
+import numpy as np
+
+from peachcal.dem import kernels
+from peachcal.errors import SimulationError
+
+__all__ = ["Simulation"]
+
+_STATUS = {
+    kernels.NONFINITE: "the state became non-finite",
+    kernels.EXCESSIVE_OVERLAP: "an overlap exceeded half a radius (a contact far too soft "
+                               "for its load, or a sphere through a wall)",
+    kernels.SOLVER_FAILED: "the implicit velocity solve did not converge",
+    kernels.STEP_TOO_LARGE: "a sphere moved more than a fifth of its radius in one step",
+}
+
+#: energy may exceed its start plus the work put in by this share of its scale
+ENERGY_GROWTH_SHARE = 0.5
+
+
+class Simulation:
+    """A scene being integrated. ``dt`` defaults to the scene's automatic step."""
+
+    def __init__(self, scene, dt=None):
+        self.scene = scene
+        self.dt = float(dt) if dt is not None else scene.auto_dt()
+        if not (self.dt > 0 and math.isfinite(self.dt)):
+            raise SimulationError(f"dt must be positive and finite, got {dt!r}")
+        self.packed = scene.pack()
+        self.wall_time = 0.0
+        self._e0 = None
+        self._scale = float(np.sum(self.packed.mass) * 9.80665 * np.max(self.packed.radius))
+
+    @property
+    def time(self):
+        return float(self.packed.time[0])
+
+    @property
+    def steps(self):
+        return int(self.packed.counters[0])
+
+    def step(self, n_steps):
+        """Advance ``n_steps`` steps; raise SimulationError on a failed step."""
+        if n_steps <= 0:
+            return
+        start = wallclock.perf_counter()
+        status = kernels.advance(int(n_steps), self.dt, *self.packed.kernel_args())
+        self.wall_time += wallclock.perf_counter() - start
+        if status != kernels.OK:
+            raise SimulationError(f"step {self.steps + 1} at t = {self.time:.6g} s: "
+                                  f"{_STATUS[status]}; dt = {self.dt:.3g} s (lower it with "
+                                  "--dt, or check the contact parameters)")
+        self._check_energy()
+
+    def _check_energy(self):
+        e = self.packed.total_energy()
+        work = float(self.packed.energy[3])
+        if self._e0 is None:
+            self._e0 = e - work
+            return
+        scale = max(self._scale, abs(self._e0), abs(e), abs(work))
+        if e - self._e0 - work > ENERGY_GROWTH_SHARE * scale:
+            raise SimulationError(
+                f"energy grew by {e - self._e0 - work:.3g} J beyond the work put in at "
+                f"t = {self.time:.6g} s (dt = {self.dt:.3g} s): the integration is going "
+                "wrong; lower dt")
+
+    def run_until(self, t_end, chunk_steps=2000):
+        """Advance to ``t_end`` [s] (to the nearest step)."""
+        n = int(round((t_end - self.time) / self.dt))
+        while n > 0:
+            k = min(n, chunk_steps)
+            self.step(k)
+            n -= k
+
+    def record(self, times, probe, chunk_steps=2000):
+        """Advance through ``times`` [s], calling ``probe(packed)`` at each; returns the
+        list of what it returned."""
+        out = []
+        for t in times:
+            self.run_until(t, chunk_steps)
+            out.append(probe(self.packed))
+        return out

@@ -1,0 +1,253 @@
+"""A DEM scene as plain records, and its packing into the kernels' flat arrays.
+
+Spheres carry radius, density-derived mass and inertia 2/5 m r^2, and optional
+blocked degrees of freedom; walls are infinite planes (YADE's ``utils.wall``)
+that are fixed, move with a prescribed sine or displacement trace, or are
+loaded: a platen of given mass pushed along its normal by a load history.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from peachcal.dem import kernels
+from peachcal.dem.contact import ContactLaw, Material, auto_dt, combine
+
+__all__ = ["PackedScene", "Scene", "Wall"]
+
+_KINDS = {"fixed": kernels.FIXED, "sine": kernels.SINE, "trace": kernels.TRACE,
+          "loaded": kernels.LOADED}
+
+
+@dataclass
+class Wall:
+    """An infinite plane through ``point`` [m] with unit ``normal`` pointing into the
+    domain, of material index ``material``.
+
+    kind "sine": displacement amplitude * (sin(2 pi f t + phase) - sin(phase)).
+    kind "trace": displacement [m] (k, 3) interpolated at ``times`` [s].
+    kind "loaded": a platen of ``mass`` [kg] moving along its normal, pushed into
+    the domain by ``load`` [N] interpolated at ``times`` [s].
+    """
+
+    point: tuple
+    normal: tuple
+    material: int
+    kind: str = "fixed"
+    amplitude: tuple = (0.0, 0.0, 0.0)
+    frequency: float = 0.0
+    phase: float = 0.0
+    times: np.ndarray | None = None
+    values: np.ndarray | None = None
+    mass: float = 0.0
+
+    def __post_init__(self):
+        if self.kind not in _KINDS:
+            raise ValueError(f"wall kind {self.kind!r}: expected one of {', '.join(_KINDS)}")
+        n = np.asarray(self.normal, dtype=float)
+        if not np.isclose(np.linalg.norm(n), 1.0, rtol=1e-9):
+            n = n / np.linalg.norm(n)
+        self.normal = tuple(n)
+        if self.kind == "loaded" and not self.mass > 0:
+            raise ValueError("a loaded wall needs a positive mass")
+        if self.kind in ("trace", "loaded") and (self.times is None or self.values is None):
+            raise ValueError(f"a {self.kind} wall needs times and values")
+
+    @property
+    def excitation_period(self):
+        return 1.0 / self.frequency if self.kind == "sine" and self.frequency > 0 else None
+
+
+@dataclass
+class Scene:
+    """Spheres, walls, materials and gravity, in SI."""
+
+    materials: list
+    positions: np.ndarray
+    radii: np.ndarray
+    sphere_material: np.ndarray
+    walls: list = field(default_factory=list)
+    gravity: tuple = (0.0, 0.0, -9.80665)
+    velocities: np.ndarray | None = None
+    blocked: np.ndarray | None = None  # (n, 6) bool: vx vy vz wx wy wz held at zero
+    loads: np.ndarray | None = None  # (n, 3) constant external force [N]
+
+    def __post_init__(self):
+        self.positions = np.atleast_2d(np.asarray(self.positions, dtype=float))
+        n = len(self.positions)
+        self.radii = np.broadcast_to(np.asarray(self.radii, dtype=float), (n,)).copy()
+        self.sphere_material = np.broadcast_to(
+            np.asarray(self.sphere_material, dtype=np.int64), (n,)).copy()
+        self.velocities = (np.zeros((n, 3)) if self.velocities is None
+                           else np.asarray(self.velocities, dtype=float).reshape(n, 3))
+        self.blocked = (np.zeros((n, 6), bool) if self.blocked is None
+                        else np.asarray(self.blocked, bool).reshape(n, 6))
+        self.loads = (np.zeros((n, 3)) if self.loads is None
+                      else np.asarray(self.loads, dtype=float).reshape(n, 3))
+        if np.any(self.radii <= 0):
+            raise ValueError("sphere radii must be positive")
+        for index in list(self.sphere_material) + [w.material for w in self.walls]:
+            if not 0 <= index < len(self.materials):
+                raise ValueError(f"material index {index} out of range")
+        self.materials = [m if isinstance(m, Material) else Material(**m)
+                          for m in self.materials]
+
+    @property
+    def masses(self):
+        density = np.array([self.materials[m].density for m in self.sphere_material])
+        return density * 4.0 / 3.0 * math.pi * self.radii**3
+
+    def law(self, m1, m2):
+        return combine(self.materials[m1], self.materials[m2])
+
+    def contact_laws(self):
+        """(law, effective mass) of every sphere–sphere and sphere–wall pair type."""
+        masses = self.masses
+        out = []
+        for i in range(len(self.radii)):
+            mi = self.sphere_material[i]
+            for w in self.walls:
+                out.append((self.law(mi, w.material), masses[i]))
+            for j in range(i + 1, len(self.radii)):
+                m_eff = masses[i] * masses[j] / (masses[i] + masses[j])
+                out.append((self.law(mi, self.sphere_material[j]), m_eff))
+        return out
+
+    def auto_dt(self):
+        """The automatic time step (dem.contact.auto_dt) of this scene [s]."""
+        periods = [w.excitation_period for w in self.walls if w.excitation_period]
+        for w in self.walls:
+            if w.kind in ("trace", "loaded") and len(w.times) > 1:
+                periods.append(64 * float(np.min(np.diff(w.times))))
+        return auto_dt(self.contact_laws(), periods, gravity=float(np.linalg.norm(self.gravity)),
+                       radius=float(np.min(self.radii)))
+
+    def check_laws(self):
+        for law, _ in self.contact_laws():
+            if not law.is_plain_kv and law.cn <= 0:
+                raise ValueError("series contact elements (k_inst, kn2/cn2, c_flow) need "
+                                 "cn > 0 on the main Kelvin–Voigt element")
+
+    def pack(self):
+        return PackedScene(self)
+
+
+class PackedScene:
+    """The scene and its running state as the kernels' arrays (all SI)."""
+
+    def __init__(self, scene):
+        scene.check_laws()
+        n, nw = len(scene.radii), len(scene.walls)
+        self.pos = scene.positions.copy()
+        self.vel = scene.velocities.copy()
+        self.angvel = np.zeros((n, 3))
+        self.radius = scene.radii.copy()
+        self.mass = scene.masses
+        self.inertia = 0.4 * self.mass * self.radius**2
+        self.free = np.zeros(6 * n + nw)
+        self.free[: 6 * n] = (~scene.blocked).reshape(-1).astype(float)
+        self.ext_force = scene.loads.copy()
+        self.gravity = np.asarray(scene.gravity, dtype=float)
+        self.w_point = np.array([w.point for w in scene.walls], float).reshape(nw, 3)
+        self.w_normal = np.array([w.normal for w in scene.walls], float).reshape(nw, 3)
+        self.w_kind = np.array([_KINDS[w.kind] for w in scene.walls], np.int64)
+        self.w_amp = np.array([w.amplitude for w in scene.walls], float).reshape(nw, 3)
+        self.w_freq = np.array([w.frequency for w in scene.walls], float)
+        self.w_phase = np.array([w.phase for w in scene.walls], float)
+        length = max([len(w.times) for w in scene.walls if w.times is not None] + [1])
+        self.w_tab_t = np.zeros((nw, length))
+        self.w_tab_v = np.zeros((nw, length, 3))
+        self.w_tab_n = np.zeros(nw, np.int64)
+        for j, w in enumerate(scene.walls):
+            if w.times is not None:
+                k = len(w.times)
+                self.w_tab_t[j, :k] = w.times
+                values = np.asarray(w.values, float)
+                self.w_tab_v[j, :k] = values.reshape(k, -1) if values.ndim > 1 else \
+                    np.column_stack([values, np.zeros(k), np.zeros(k)])
+                self.w_tab_n[j] = k
+        self.w_mass = np.array([w.mass for w in scene.walls], float)
+        self.w_s = np.zeros(nw)
+        self.w_sdot = np.zeros(nw)
+        for j, w in enumerate(scene.walls):
+            if w.kind == "loaded":
+                self.free[6 * n + j] = 1.0
+
+        n_mat = len(scene.materials)
+        laws, index = [], np.zeros((n_mat, n_mat), np.int64)
+        for a in range(n_mat):
+            for b in range(n_mat):
+                index[a, b] = len(laws)
+                laws.append(_law_row(combine(scene.materials[a], scene.materials[b])))
+        self.laws = np.array(laws, float)
+        self.law_index = index
+        self.mat_s = scene.sphere_material.copy()
+        self.mat_w = np.array([w.material for w in scene.walls], np.int64)
+
+        pairs = [(i, j, 0) for i in range(n) for j in range(i + 1, n)]
+        pairs += [(i, j, 1) for i in range(n) for j in range(nw)]
+        ns = len(pairs)
+        self.slot_a = np.array([p[0] for p in pairs], np.int64)
+        self.slot_b = np.array([p[1] for p in pairs], np.int64)
+        self.slot_wall = np.array([p[2] for p in pairs], np.int64)
+        self.state = np.zeros(ns, np.int64)
+        self.shear = np.zeros((ns, 3))
+        self.delta2 = np.zeros(ns)
+        self.dflow = np.zeros(ns)
+        self.fprev = np.zeros(ns)
+        self.u_prev = np.zeros(6 * n + nw)
+        self.u_prev[: 6 * n] = np.column_stack([self.vel, self.angvel]).reshape(-1)
+        self.time = np.zeros(1)
+        self.energy = np.zeros(4)
+        self.counters = np.zeros(3, np.int64)
+
+    def kernel_args(self):
+        return (self.time, self.pos, self.vel, self.angvel, self.radius, self.mass,
+                self.inertia, self.free, self.ext_force, self.gravity, self.w_point,
+                self.w_normal, self.w_kind, self.w_amp, self.w_freq, self.w_phase,
+                self.w_tab_t, self.w_tab_v, self.w_tab_n, self.w_mass, self.w_s, self.w_sdot,
+                self.mat_s, self.mat_w, self.law_index, self.laws, self.slot_a, self.slot_b,
+                self.slot_wall, self.state, self.shear, self.delta2, self.dflow, self.fprev,
+                self.u_prev, self.energy, self.counters)
+
+    STATE_FIELDS = ("pos", "vel", "angvel", "w_s", "w_sdot", "state", "shear", "delta2",
+                    "dflow", "fprev", "u_prev", "time", "energy", "counters")
+
+    def state_arrays(self):
+        """Copies of everything that evolves (for checkpoints and restarts)."""
+        return {name: getattr(self, name).copy() for name in self.STATE_FIELDS}
+
+    def restore(self, arrays):
+        for name in self.STATE_FIELDS:
+            getattr(self, name)[...] = arrays[name]
+
+    def slot_of(self, a, b, wall=False):
+        """Index of the contact slot between sphere a and sphere (or wall) b."""
+        hits = np.flatnonzero((self.slot_a == min(a, b) if not wall else self.slot_a == a)
+                              & (self.slot_b == (max(a, b) if not wall else b))
+                              & (self.slot_wall == int(wall)))
+        return int(hits[0])
+
+    def overlap(self, a, b, wall=False):
+        """Current geometric overlap [m] between sphere a and sphere or wall b."""
+        if wall:
+            disp = np.zeros(3)
+            kernels.wall_displacement(b, self.time[0], self.w_kind, self.w_normal, self.w_amp,
+                                      self.w_freq, self.w_phase, self.w_tab_t, self.w_tab_v,
+                                      self.w_tab_n, self.w_s, disp)
+            h = (self.pos[a] - self.w_point[b] - disp) @ self.w_normal[b]
+            return float(self.radius[a] - h)
+        return float(self.radius[a] + self.radius[b] - np.linalg.norm(self.pos[a] - self.pos[b]))
+
+    def contact_force(self, a, b, wall=False):
+        """Normal force [N] of the contact between a and b after the last step."""
+        return float(self.fprev[self.slot_of(a, b, wall)])
+
+    def total_energy(self):
+        kinetic, elastic, potential, _ = self.energy
+        return kinetic + elastic + potential
+
+
+def _law_row(law: ContactLaw):
+    return [law.kn, law.cn, law.ks, law.cs, law.mu, law.k_inst, law.kn2, law.cn2, law.c_flow]
