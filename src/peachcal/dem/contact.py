@@ -79,7 +79,7 @@ def combine(m1, m2):
 
 
 #: steps per period of an under-damped contact oscillation
-STEPS_PER_OSCILLATION = 100
+STEPS_PER_OSCILLATION = 200
 #: steps per period of a prescribed wall excitation
 STEPS_PER_EXCITATION = 64
 #: largest dt as a share of the shortest retardation time of an over-damped contact;

@@ -263,6 +263,11 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
     vwall = np.zeros((n_slots, 3))
     zero_wall = np.zeros((n_slots, 3))
     trial_state = np.zeros(n_slots, dtype=np.int64)
+    speculative = np.zeros(n_slots, dtype=np.bool_)
+    accel_scale = math.sqrt(gravity[0] ** 2 + gravity[1] ** 2 + gravity[2] ** 2)
+    for i in range(n_s):
+        accel_scale = max(accel_scale, math.sqrt(ext_force[i, 0] ** 2 + ext_force[i, 1] ** 2
+                                                 + ext_force[i, 2] ** 2) / mass[i])
     wdisp0 = np.zeros((n_w, 3))
     wdisp1 = np.zeros((n_w, 3))
     w = np.zeros(3)
@@ -270,7 +275,7 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
     tmp = np.zeros(3)
     tmp2 = np.zeros(3)
 
-    for step in range(n_steps):
+    for _step in range(n_steps):
         t0 = time[0]
         t1 = t0 + dt
         # --- walls: position now, mean velocity over the step -----------------------
@@ -311,16 +316,22 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                     dist2 += (pos[a, d] - pos[b, d]) ** 2
                 dist = math.sqrt(dist2)
                 dl = radius[a] + radius[b] - dist
-                if dl >= -TOUCH_TOLERANCE * radius[a]:
+                if dist > 0.0:
                     for d in range(3):
                         nrm[c, d] = (pos[a, d] - pos[b, d]) / dist
                 law = laws[law_index[mat_s[a], mat_s[b]]]
                 la[c] = radius[a] - 0.5 * dl
                 lb[c] = radius[b] - 0.5 * dl
             delta[c] = dl
-            # touching counts as a contact (to round-off), so that a load applied to
-            # bodies placed in contact meets the dashpot at once, whatever the step
-            if dl < -TOUCH_TOLERANCE * radius[a]:
+            # a gap this step can close is a speculative contact (docs/dem.md §3)
+            closing = 0.0
+            for d in range(3):
+                rel = vel[a, d] - (vwall[c, d] if slot_wall[c] else vel[b, d])
+                closing -= rel * nrm[c, d]
+            margin = 2.0 * dt * max(closing, 0.0) + 2.0 * dt * dt * accel_scale \
+                + TOUCH_TOLERANCE * radius[a]
+            speculative[c] = dl < -TOUCH_TOLERANCE * radius[a]
+            if dl < -margin:
                 # apart: no force, no shear history; the second KV element recovers,
                 # the flow (a permanent dent) stays
                 if state[c] != INACTIVE:
@@ -334,10 +345,19 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
             rmin = radius[a] if slot_wall[c] else min(radius[a], radius[b])
             if dl > MAX_OVERLAP_SHARE * rmin:
                 return EXCESSIVE_OVERLAP
-            if state[c] == INACTIVE:
-                state[c] = STICK
             active[n_active] = c
             n_active += 1
+            if speculative[c]:
+                # no spring, no shear: only the dashpot, on the approach beyond the gap
+                # (d+ = d + dt d' > 0); a force < 0 clips it, as for any contact
+                b_full[c] = law[CN]
+                a_expl[c] = law[CN] * dl / dt
+                trial_state[c] = STICK
+                for d in range(3):
+                    f_tan[c, d] = 0.0
+                continue
+            if state[c] == INACTIVE:
+                state[c] = STICK
             # normal: the series chain eliminated by backward Euler (docs/dem.md §2);
             # a plain KV contact gives a = kn * delta and b = cn exactly (YADE's law)
             kn, cn = law[KN], law[CN]
@@ -410,10 +430,11 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                     cs_eff[c] = 0.0
                     continue
                 b_eff[c] = b_full[c]
-                cs_eff[c] = law[CS] if st == STICK else 0.0
+                cs_eff[c] = law[CS] if st == STICK and not speculative[c] else 0.0
                 # explicit force on a: normal spring part and shear (elastic or slip)
                 for d in range(3):
-                    f[d] = a_expl[c] * nrm[c, d] + (shear[c, d] if st == STICK else f_tan[c, d])
+                    f[d] = a_expl[c] * nrm[c, d] + (shear[c, d] if st == STICK and not
+                                                    speculative[c] else f_tan[c, d])
                 # prescribed wall velocity: its drag through the dashpots is known
                 if slot_wall[c] and w_kind[slot_b[c]] != LOADED:
                     vn = (vwall[c, 0] * nrm[c, 0] + vwall[c, 1] * nrm[c, 1]
@@ -454,6 +475,8 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 fn = a_expl[c] - b_full[c] * wn
                 if fn < 0.0:
                     new_state = CLIPPED
+                elif speculative[c]:
+                    new_state = STICK
                 else:
                     limit = law[MU] * fn
                     trial = 0.0
@@ -504,6 +527,14 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                                vwall, w, tmp)
             wn = w[0] * nrm[c, 0] + w[1] * nrm[c, 1] + w[2] * nrm[c, 2]
             fn = 0.0 if st == CLIPPED else a_expl[c] - b_full[c] * wn
+            if speculative[c]:
+                # closed within the step: a contact from the next step on
+                fprev[c] = fn
+                state[c] = STICK if fn > 0.0 else INACTIVE
+                if slot_wall[c] and w_kind[slot_b[c]] != LOADED:
+                    for d in range(3):
+                        work += dt * fn * nrm[c, d] * vwall[c, d]
+                continue
             for d in range(3):
                 if st == STICK:
                     shear[c, d] -= law[KS] * dt * (w[d] - wn * nrm[c, d])

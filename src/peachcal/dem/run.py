@@ -44,12 +44,14 @@ class Simulation:
     def steps(self):
         return int(self.packed.counters[0])
 
-    def step(self, n_steps):
-        """Advance ``n_steps`` steps; raise SimulationError on a failed step."""
+    def step(self, n_steps, dt=None):
+        """Advance ``n_steps`` steps (of ``dt``, default the scene's); raise
+        SimulationError on a failed step."""
         if n_steps <= 0:
             return
+        dt = self.dt if dt is None else dt
         start = wallclock.perf_counter()
-        status = kernels.advance(int(n_steps), self.dt, *self.packed.kernel_args())
+        status = kernels.advance(int(n_steps), dt, *self.packed.kernel_args())
         self.wall_time += wallclock.perf_counter() - start
         if status != kernels.OK:
             raise SimulationError(f"step {self.steps + 1} at t = {self.time:.6g} s: "
@@ -71,12 +73,16 @@ class Simulation:
                 "wrong; lower dt")
 
     def run_until(self, t_end, chunk_steps=2000):
-        """Advance to ``t_end`` [s] (to the nearest step)."""
-        n = int(round((t_end - self.time) / self.dt))
+        """Advance to exactly ``t_end`` [s]: whole steps, then one shorter step to land
+        on it (the scheme is stable for any step, so this costs no accuracy)."""
+        n = math.floor((t_end - self.time) / self.dt + 1e-9)
         while n > 0:
             k = min(n, chunk_steps)
             self.step(k)
             n -= k
+        rest = t_end - self.time
+        if rest > 1e-9 * self.dt:
+            self.step(1, dt=rest)
 
     def record(self, times, probe, chunk_steps=2000):
         """Advance through ``times`` [s], calling ``probe(packed)`` at each; returns the

@@ -1,0 +1,89 @@
+"""Cross-check with YADE 2023.02a on the same scenes (issue 3, test 8).
+
+Runs wherever ``yade`` is on PATH; .ci/run installs it (apt-get install -y yade).
+YADE runs below its explicit stability limit (dt 5e-6 s for one contact, 2e-6 s
+for the coupled scenes); peachcal at its automatic dt. Per contact, the overlaps
+must agree within 1 %.
+"""
+
+import math
+
+import pytest
+
+from peachcal.dem.contact import Material, combine
+from peachcal.dem.run import Simulation
+from peachcal.dem.scene import Scene, Wall
+from peachcal.dem.yade import run_yade, yade_executable
+
+pytestmark = [pytest.mark.yade,
+              pytest.mark.skipif(yade_executable() is None, reason="yade not installed")]
+
+R = 0.05911 / 2
+FRUIT = Material(kn=1044.0, cn=38750.0, ks=522.0, cs=0.0, mu=0.512, density=1032.0)
+WOOD = Material(kn=9840.0, cn=0.0, ks=0.0, cs=0.0, mu=0.837, density=514.18)
+
+
+def _compare(scene, yade_dt, times, rel=0.01):
+    yade_overlaps, info = run_yade(scene, yade_dt, times)
+    sim = Simulation(scene)
+    ours = sim.record(times, lambda p: {
+        (int(p.slot_a[c]), int(p.slot_b[c]), bool(p.slot_wall[c])): float(p.overlap(
+            int(p.slot_a[c]), int(p.slot_b[c]), bool(p.slot_wall[c])))
+        for c in range(len(p.slot_a))})
+    worst = 0.0
+    for theirs, mine in zip(yade_overlaps, ours, strict=True):
+        assert theirs, "YADE reported no contact"
+        scale = max(theirs.values())
+        for key, depth in theirs.items():
+            if depth > 1e-3 * scale:
+                worst = max(worst, abs(mine[key] - depth) / depth)
+    assert worst < rel, worst
+    for key, law in info["laws"].items():  # YADE's combined coefficients are ours
+        a, b, wall = key
+        ours_law = scene.law(scene.sphere_material[a],
+                             scene.walls[b].material if wall else scene.sphere_material[b])
+        for name in ("kn", "cn", "ks", "cs", "mu"):
+            assert law[name] == pytest.approx(getattr(ours_law, name), rel=1e-12), name
+    return worst, info, sim
+
+
+def test_creep_scene_matches_yade_and_the_analytical_curve():
+    scene = Scene(materials=[FRUIT, WOOD], positions=[[0, 0, R]], radii=R, sphere_material=0,
+                  walls=[Wall((0, 0, 0), (0, 0, 1), 1)], gravity=(0, 0, 0),
+                  loads=[[0, 0, -2.5]])
+    times = [1.0, 2.0, 5.0, 10.0]
+    _worst, _, _ = _compare(scene, 5e-6, times)
+    yade_overlaps, _ = run_yade(scene, 5e-6, times)
+    law = combine(FRUIT, WOOD)
+    for t, record in zip(times, yade_overlaps, strict=True):
+        exact = 2.5 / law.kn * (1 - math.exp(-t * law.kn / law.cn))
+        assert abs(record[(0, 0, True)] - exact) < 5e-10  # 5e-7 mm
+
+
+def _pyramid(fruit):
+    """Three touching peaches on a plate and one in their hollow."""
+    ring = 2 * R / math.sqrt(3)
+    lower = [(ring * math.cos(a), ring * math.sin(a), R) for a in (0.0, 2.0944, 4.1888)]
+    top = (0.0, 0.0, R + math.sqrt((2 * R) ** 2 - ring**2))
+    return Scene(materials=[fruit, WOOD], positions=[*lower, top], radii=R, sphere_material=0,
+                 walls=[Wall((0, 0, 0), (0, 0, 1), 1)])
+
+
+def test_pyramid_of_peaches_on_a_plate_matches_yade():
+    """With a tangential spring (ks = kn/2, no shear dashpot) the pyramid stands."""
+    _compare(_pyramid(FRUIT), 2e-6, [0.5, 1.0, 2.0])
+
+
+def test_frictionless_pyramid_collapses_as_in_yade():
+    """Without shear forces (the paper's ks = cs = 0) the lower peaches are pushed
+    apart and the top one falls onto the plate: the impact after the fall must come
+    out right at peachcal's large step (speculative contacts, docs/dem.md)."""
+    fruit = Material(kn=1044.0, cn=38750.0, mu=0.512, density=1032.0)
+    _compare(_pyramid(fruit), 2e-6, [0.5, 1.0, 2.0])
+
+
+def test_stacked_pair_on_a_vibrating_plate_matches_yade():
+    scene = Scene(materials=[FRUIT, WOOD], positions=[[0, 0, R], [0, 0, 3 * R]], radii=R,
+                  sphere_material=0, walls=[Wall((0, 0, 0), (0, 0, 1), 1, kind="sine",
+                                                 amplitude=(0, 0, 1e-3), frequency=12.0)])
+    _compare(scene, 2e-6, [0.5, 1.0, 2.0, 3.0])
