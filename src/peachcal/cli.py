@@ -179,6 +179,49 @@ def fit_friction_cmd(files, model, out, as_json, plot):
                    f"{doc['statistics']['n']}", err=True)
 
 
+@main.command("calibrate-dem")
+@click.argument("params_file", metavar="PARAMS", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path),
+              help="params.yaml to write the 'dem' and 'calibration' sections into.")
+@click.option("--json", "as_json", is_flag=True, help="Print the document as JSON on stdout.")
+@click.option("--plot", type=click.Path(path_type=Path), help="Overlay figure (.png, .pdf, .svg).")
+@click.option("--dt", type=float, default=None,
+              help="DEM step [s] of the calibration runs (default: the test / 30000).")
+@_guarded
+def calibrate_dem_cmd(params_file, out, as_json, plot, dt):
+    """Calibrate the DEM contact inputs until the DEM creep test overlays the fit."""
+    from peachcal import export, plotting
+    from peachcal.calibrate import calibrate_dem
+
+    out, plot = _check_output(out), _check_output(plot, figure=True, option="--plot")
+    params = export.load_params(params_file)
+    if "creep" not in params:
+        raise InputError("no creep section: run fit-creep --out first", file=params_file,
+                         key="creep")
+    if dt is not None and not dt > 0:
+        raise InputError(f"--dt must be positive, got {dt!r}", key="--dt")
+    result = calibrate_dem(params, dt=dt)
+    sections = export.dem_sections(result, params)
+    # --out gets the whole params document with the dem sections added (the usual
+    # call names the same file as PARAMS)
+    payload = (export.dump_yaml(export.merge_params(None, {**params, **sections}))
+               if out is not None else None)
+    image = (plotting.figure_bytes(plotting.calibration_figure(result), plot)
+             if plot is not None else None)
+    if payload is not None:
+        export.write_atomic(out, payload)
+    if image is not None:
+        export.write_atomic(plot, image)
+    export.emit(sections, as_json=as_json, stream=sys.stdout)
+    if not as_json:
+        inputs = ", ".join(f"{k} = {v:.5g}" for k, v in result.inputs.items())
+        click.echo(f"calibrate-dem ({result.model}): rmse_rel {result.rmse_rel_initial:.3g} "
+                   f"(fitted values used naively) -> {result.rmse_rel:.2g} in "
+                   f"{result.iterations} iterations, {result.dem_runs} DEM runs, "
+                   f"{result.wall_time:.1f} s; {inputs}; "
+                   f"{'converged' if result.converged else 'NOT converged'}", err=True)
+
+
 @main.command("demo")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default="peachcal-demo",
               show_default=True, help="Folder for params.yaml, figures and report.md.")

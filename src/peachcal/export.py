@@ -26,6 +26,10 @@ __all__ = ["creep_document", "dump_yaml", "emit", "friction_document", "load_par
 #: plausible density of whole fruit [kg/m^3]; the paper prints 132 kg/m^3
 FRUIT_DENSITY_RANGE = (800.0, 1300.0)
 
+#: DEM contact inputs of the dem section (each {value, stderr, unit})
+DEM_PARAMETERS = ("kn", "cn", "ks", "cs", "mu", "dt", "k_inst", "c_flow", "kn2", "cn2",
+                  "density")
+
 #: top-level sections of params.yaml, in the order they are written
 SECTIONS = ("peachcal", "fruit", "creep", "friction", "dem", "calibration", "scene")
 
@@ -55,6 +59,7 @@ def _specimen_entry(fit):
         "converged": fit.converged,
         "load": {"force_N": test.nominal_force, "step": test.step_load,
                  "duration_s": test.load_duration},
+        "specimen": {"height_m": test.specimen_height, "diameter_m": test.specimen_diameter},
         "diagnosis": {
             "structured": fit.residual_tests["structured"],
             "residual_tests": {"runs_p": fit.residual_tests["runs_p"],
@@ -143,6 +148,53 @@ def friction_document(fit):
     return doc
 
 
+def dem_sections(result, params):
+    """The ``dem`` and ``calibration`` sections of a :class:`CalibrationResult`.
+
+    The standard error of each DEM input is that of the fitted parameter it started
+    from, scaled by the calibration's ratio (the mapping is linear to first order).
+    """
+    from peachcal.calibrate import (DEM_INPUTS, REPRESENTATION, TARGET_RMSE_REL, UNITS,
+                                    specimen_from_params)
+
+    creep = params["creep"]["parameters"]
+    dem = {"model": result.model, "representation": REPRESENTATION}
+    for name, value in result.inputs.items():
+        source = creep[DEM_INPUTS[result.model][name]]
+        ratio = value / result.initial_inputs[name]
+        stderr = None if source.get("stderr") is None else source["stderr"] * ratio
+        dem[name] = {"value": value, "stderr": stderr, "unit": UNITS[name]}
+    friction = params.get("friction", {}).get("parameters", {}).get("mu")
+    dem["mu"] = ({"value": friction["value"], "stderr": friction.get("stderr"), "unit": "1",
+                  "source": "fit-friction"} if friction else
+                 {"value": 0.512, "stderr": None, "unit": "1",
+                  "source": "assumption: the paper's peach friction (no friction fit in "
+                            "params)"})
+    for name in ("ks", "cs"):
+        dem[name] = {"value": 0.0, "stderr": None, "unit": UNITS[name],
+                     "source": "assumption: the paper gives no tangential terms; YADE's "
+                               "ViscElMat with kn, cn only has none (zero shear force)"}
+    dem["dt"] = {"value": result.dt, "stderr": None, "unit": "s",
+                 "source": "step of the calibration runs; each scene picks its own "
+                           "automatic step"}
+    specimen = specimen_from_params(params)
+    dem["density"] = {"value": specimen.density, "stderr": None, "unit": "kg/m^3"}
+    calibration = {
+        "iterations": result.iterations, "dem_runs": result.dem_runs,
+        "rmse_rel_initial": result.rmse_rel_initial, "rmse_rel": result.rmse_rel,
+        "target_rmse_rel": TARGET_RMSE_REL, "converged": result.converged,
+        "initial": {name: {"value": v, "unit": UNITS[name]}
+                    for name, v in result.initial_inputs.items()},
+        "specimen": {"force_N": specimen.force, "duration_s": specimen.duration,
+                     "height_m": specimen.height, "diameter_m": specimen.diameter,
+                     "sphere_radius_m": specimen.radius},
+        "wall_time_s": result.wall_time,
+        "provenance": {"peachcal_version": __version__, "timestamp": _now(),
+                       "model": result.model},
+    }
+    return {"dem": dem, "calibration": calibration}
+
+
 # --- params.yaml ------------------------------------------------------------------------
 
 
@@ -201,6 +253,16 @@ def validate_params(doc, path="params.yaml"):
         _check_fit_section(path, "creep", doc["creep"], required)
     if "friction" in doc:
         _check_fit_section(path, "friction", doc["friction"], ["mu"])
+    if "dem" in doc:
+        dem = doc["dem"]
+        if not isinstance(dem, dict):
+            _fail(path, "dem", "expected a mapping")
+        for key in ("kn", "cn", "ks", "cs", "mu", "dt"):
+            if key not in dem:
+                _fail(path, f"dem.{key}", "missing")
+        for key in DEM_PARAMETERS:
+            if key in dem:
+                _check_param(path, f"dem.{key}", dem[key], positive=key in ("kn", "dt"))
     fruit = doc.get("fruit")
     if fruit is not None:
         if not isinstance(fruit, dict):

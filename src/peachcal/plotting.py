@@ -80,3 +80,29 @@ def friction_figure(fit):
     bottom.set_ylabel("residual [N]")
     bottom.grid(alpha=0.3)
     return fig
+
+
+def calibration_figure(result):
+    """The fitted creep curve, the naive DEM curve and the calibrated one [mm]; the
+    calibrated DEM curve minus the fit [µm] below."""
+    fig = _figure(figsize=(8, 6.5))
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1]})
+    t = result.times
+    top.plot(t, result.target * 1e3, "k-", lw=2.5, alpha=0.35,
+             label=f"fitted {result.model} creep curve (target)")
+    top.plot(t, result.initial_curve * 1e3, "--", lw=1.2,
+             label=f"DEM, fitted values used naively (rmse_rel {result.rmse_rel_initial:.1%})")
+    top.plot(t, result.final_curve * 1e3, "-", lw=1.2,
+             label=f"DEM, calibrated (rmse_rel {result.rmse_rel:.1e})")
+    top.set_ylabel("platen travel [mm]")
+    top.set_title(f"DEM creep test calibrated in {result.iterations} iterations "
+                  f"({result.dem_runs} DEM runs)")
+    top.legend(fontsize=8, loc="lower right")
+    top.grid(alpha=0.3)
+    bottom.axhline(0, color="k", lw=0.8)
+    bottom.plot(t, (result.final_curve - result.target) * 1e6, "-", lw=1)
+    bottom.set_xlabel("time [s]")
+    bottom.set_ylabel("DEM − fit [µm]")
+    bottom.grid(alpha=0.3)
+    fig.align_ylabels()
+    return fig

@@ -12,7 +12,7 @@ a flow dashpot; all zero = absent by default) combine by the same rule.
 import math
 from dataclasses import dataclass, fields
 
-__all__ = ["ContactLaw", "Material", "auto_dt", "combine", "series"]
+__all__ = ["ContactLaw", "Material", "auto_dt", "combine", "series", "stability_dt"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,6 +87,21 @@ STEPS_PER_EXCITATION = 64
 RETARDATION_SHARE = 0.002
 
 
+def stability_dt(law, m_eff):
+    """Stability limit on dt [s] of the explicit springs of one contact.
+
+    For a spring k integrated explicitly beside a dashpot c treated implicitly, on a
+    mass m, the step is stable while dt < c/k + sqrt((c/k)^2 + 4 m/k) (docs/dem.md
+    §3): 2 sqrt(m/k) without damping, about 2 c/k (twice the retardation time) when
+    over-damped. The series elements are implicit and set no limit.
+    """
+    limit = math.inf
+    for k, c, m in ((law.kn, law.cn, m_eff), (law.ks, law.cs, m_eff * 2.0 / 7.0)):
+        if k > 0:
+            limit = min(limit, c / k + math.sqrt((c / k) ** 2 + 4 * m / k))
+    return limit
+
+
 def contact_dt(law, m_eff):
     """Accuracy limit on dt [s] for one contact of effective mass ``m_eff`` [kg].
 
@@ -122,7 +137,7 @@ def auto_dt(laws_and_masses, excitation_periods=(), gravity=0.0, radius=math.inf
     if gravity > 0 and math.isfinite(radius):
         dt = math.sqrt(2 * FREE_FALL_SHARE * radius / gravity)
     for law, m_eff in laws_and_masses:
-        dt = min(dt, contact_dt(law, m_eff))
+        dt = min(dt, contact_dt(law, m_eff), 0.5 * stability_dt(law, m_eff))
     for period in excitation_periods:
         dt = min(dt, period / STEPS_PER_EXCITATION)
     if not math.isfinite(dt):

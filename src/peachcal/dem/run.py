@@ -31,6 +31,11 @@ class Simulation:
         self.dt = float(dt) if dt is not None else scene.auto_dt()
         if not (self.dt > 0 and math.isfinite(self.dt)):
             raise SimulationError(f"dt must be positive and finite, got {dt!r}")
+        limit = scene.stability_dt()
+        if self.dt >= limit:
+            raise SimulationError(f"dt = {self.dt:.3g} s is above the stability limit "
+                                  f"{limit:.3g} s of the explicit contact springs; leave dt "
+                                  "automatic or lower it")
         self.packed = scene.pack()
         self.wall_time = 0.0
         self._e0 = None

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from peachcal.dem import kernels
-from peachcal.dem.contact import ContactLaw, Material, auto_dt, combine
+from peachcal.dem.contact import ContactLaw, Material, auto_dt, combine, stability_dt
 
 __all__ = ["PackedScene", "Scene", "Wall"]
 
@@ -122,6 +122,10 @@ class Scene:
                 periods.append(64 * float(np.min(np.diff(w.times))))
         return auto_dt(self.contact_laws(), periods, gravity=float(np.linalg.norm(self.gravity)),
                        radius=float(np.min(self.radii)))
+
+    def stability_dt(self):
+        """The largest stable dt [s] of the explicit springs (dem.contact.stability_dt)."""
+        return min([stability_dt(law, m) for law, m in self.contact_laws()] + [math.inf])
 
     def check_laws(self):
         for law, _ in self.contact_laws():

@@ -1,0 +1,185 @@
+"""``calibrate-dem``: the DEM creep test, iterated until its curve overlays the fit.
+
+The paper ran the creep test inside YADE and "corrected the input values until
+both programs presented overlapped curves". Here the same loop is automatic.
+
+The specimen as a DEM scene (docs/dem.md §5): one sphere of the specimen's
+volume (12 x 10 mm cylinder -> radius 6.08 mm) and the fruit's density, on a
+fixed rigid base, pressed by a rigid loaded platen (a wall of 1 g moving along
+its normal) under the test's load; gravity off (the platen's weight is part of
+the load). The measured displacement is the platen's travel: two contacts in
+series, base and platen. Rigid walls (kn = cn = 0) are skipped by the series
+rule, so each contact gets the fruit's own coefficients and the specimen's
+apparent stiffness is kn / 2: the fitted k used naively as kn gives twice the
+creep. The calibration finds the DEM inputs (kn, cn and the flow / instantaneous /
+second-element terms of the richer models) whose DEM curve matches the fitted
+model's creep curve F·J(t) over the test, by least squares on the log inputs.
+
+The models are linear, so matching the step response over the test matches the
+response to any load history (Boltzmann superposition): the target is the step
+response of the fitted model at the test's nominal load.
+"""
+
+import math
+import time as wallclock
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from peachcal.dem.contact import Material
+from peachcal.dem.run import Simulation
+from peachcal.dem.scene import Scene, Wall
+from peachcal.errors import InputError
+from peachcal.models.creep import CREEP_MODELS, creep_compliance
+
+__all__ = ["DEM_INPUTS", "CalibrationResult", "CreepSpecimen", "calibrate_dem",
+           "dem_creep_curve"]
+
+#: creep-model parameter that starts each DEM input, per model (the naive start)
+DEM_INPUTS = {
+    "kv": {"kn": "k", "cn": "b"},
+    "kv-instant": {"kn": "k", "cn": "b", "k_inst": "k_inst"},
+    "burgers": {"kn": "k", "cn": "b", "c_flow": "b_flow"},
+    # the main element (explicit spring) takes the slower KV element, the second
+    # (implicit) the faster one: they are in series, so the order is free, and a
+    # fast element on the explicit spring would cap the stable step
+    "kv2": {"kn": "k2", "cn": "b2", "kn2": "k", "cn2": "b"},
+}
+UNITS = {"kn": "N/m", "cn": "N s/m", "k_inst": "N/m", "c_flow": "N s/m", "kn2": "N/m",
+         "cn2": "N s/m", "ks": "N/m", "cs": "N s/m", "mu": "1", "dt": "s"}
+
+#: the calibration's goal: RMSE of the DEM curve against the fit, over F/k
+TARGET_RMSE_REL = 0.005
+REPRESENTATION = ("one sphere of the specimen's volume and the fruit's density between a "
+                  "fixed rigid base and a rigid loaded platen (two contacts in series, "
+                  "gravity off); displacement = platen travel")
+RIGID = Material(kn=0.0, cn=0.0, density=1000.0)
+PLATEN_MASS = 1e-3
+N_TIMES = 200
+#: steps over the test in a calibration run: the scheme's creep error is then
+#: ~0.18 dt/t_rel ~ 6e-5 of F/k for the paper's test, so the inputs describe the
+#: contact rather than compensate the step (and a fast second KV element cannot
+#: drive the automatic step down)
+CALIBRATION_STEPS = 30_000
+
+
+@dataclass(frozen=True, slots=True)
+class CreepSpecimen:
+    """The creep test as the DEM sees it: nominal load [N], time under load [s],
+    cylinder height and diameter [m], fruit density [kg/m^3]."""
+
+    force: float
+    duration: float
+    height: float = 0.012
+    diameter: float = 0.010
+    density: float = 1032.0
+
+    @property
+    def radius(self):
+        volume = math.pi * (self.diameter / 2) ** 2 * self.height
+        return (3 * volume / (4 * math.pi)) ** (1 / 3)
+
+
+def creep_scene(inputs, specimen):
+    """The DEM creep scene for DEM inputs ``inputs`` (Material fields)."""
+    r = specimen.radius
+    fruit = Material(density=specimen.density, **inputs)
+    times = np.array([0.0, specimen.duration * 10])
+    load = np.full(2, specimen.force)
+    return Scene(materials=[fruit, RIGID], positions=[[0.0, 0.0, r]], radii=r,
+                 sphere_material=0, gravity=(0.0, 0.0, 0.0),
+                 walls=[Wall((0, 0, 0), (0, 0, 1), 1),
+                        Wall((0, 0, 2 * r), (0, 0, -1), 1, kind="loaded", mass=PLATEN_MASS,
+                             times=times, values=load)])
+
+
+def dem_creep_curve(inputs, specimen, times, dt=None):
+    """Platen travel [m] of the DEM creep test at ``times`` [s]; also the dt used
+    (``dt``, or less where the explicit springs need it)."""
+    scene = creep_scene(inputs, specimen)
+    if dt is not None:
+        dt = min(dt, 0.5 * scene.stability_dt())
+    sim = Simulation(scene, dt=dt)
+    curve = np.array(sim.record(times, lambda p: float(p.w_s[1])))
+    return curve, sim.dt
+
+
+@dataclass
+class CalibrationResult:
+    model: str
+    inputs: dict
+    initial_inputs: dict
+    rmse_rel_initial: float
+    rmse_rel: float
+    iterations: int
+    dem_runs: int
+    converged: bool
+    dt: float
+    wall_time: float
+    times: np.ndarray = field(repr=False)
+    target: np.ndarray = field(repr=False)
+    initial_curve: np.ndarray = field(repr=False)
+    final_curve: np.ndarray = field(repr=False)
+
+
+def _creep_target(creep_doc):
+    model = creep_doc.get("model")
+    if model not in CREEP_MODELS:
+        raise InputError(f"unknown creep model {model!r}", key="creep.model")
+    params = {name: p["value"] for name, p in creep_doc["parameters"].items()}
+    return CREEP_MODELS[model], params
+
+
+def specimen_from_params(params):
+    """The :class:`CreepSpecimen` described by a params document."""
+    creep = params["creep"]
+    entry = creep["specimens"][0] if "specimens" in creep else creep
+    load = entry.get("load") or {}
+    geometry = entry.get("specimen") or {}
+    force = load.get("force_N", 2.5)
+    duration = max((s.get("load", {}).get("duration_s", 0.0)
+                    for s in creep.get("specimens", [creep])), default=0.0) or 300.0
+    density = params.get("fruit", {}).get("density", {}).get("value", 1032.0)
+    return CreepSpecimen(force=float(force), duration=float(duration),
+                         height=float(geometry.get("height_m") or 0.012),
+                         diameter=float(geometry.get("diameter_m") or 0.010),
+                         density=float(density))
+
+
+def calibrate_dem(params, *, dt=None, target=TARGET_RMSE_REL, max_evaluations=200):
+    """Iterate the DEM inputs until the DEM creep curve overlays the fitted curve."""
+    start = wallclock.perf_counter()
+    model, fitted = _creep_target(params["creep"])
+    specimen = specimen_from_params(params)
+    dt = specimen.duration / CALIBRATION_STEPS if dt is None else dt
+    times = np.linspace(0.0, specimen.duration, N_TIMES + 1)[1:]
+    goal = specimen.force * creep_compliance(model, fitted, times)
+    scale = specimen.force / fitted["k"]  # F/k of the fit's first KV element
+    names = list(DEM_INPUTS[model.name])
+    initial = {name: float(fitted[DEM_INPUTS[model.name][name]]) for name in names}
+    runs = 0
+
+    def curve_of(log_inputs):
+        nonlocal runs
+        runs += 1
+        inputs = {name: float(math.exp(v)) for name, v in zip(names, log_inputs, strict=True)}
+        return dem_creep_curve(inputs, specimen, times, dt=dt)[0]
+
+    def residual(log_inputs):
+        return (curve_of(log_inputs) - goal) / scale
+
+    x0 = np.log([initial[n] for n in names])
+    initial_curve, dt_used = dem_creep_curve(initial, specimen, times, dt=dt)
+    rmse0 = float(np.sqrt(np.mean(((initial_curve - goal) / scale) ** 2)))
+    fit = least_squares(residual, x0, method="trf", diff_step=1e-5, xtol=1e-10, ftol=1e-12,
+                        gtol=1e-12, max_nfev=max_evaluations)
+    inputs = {name: float(math.exp(v)) for name, v in zip(names, fit.x, strict=True)}
+    final_curve, dt_used = dem_creep_curve(inputs, specimen, times, dt=dt)
+    rmse = float(np.sqrt(np.mean(((final_curve - goal) / scale) ** 2)))
+    return CalibrationResult(
+        model=model.name, inputs=inputs, initial_inputs=initial, rmse_rel_initial=rmse0,
+        rmse_rel=rmse, iterations=int(fit.njev or fit.nfev), dem_runs=runs + 2,
+        converged=bool(rmse <= target), dt=float(dt_used),
+        wall_time=wallclock.perf_counter() - start, times=times, target=goal,
+        initial_curve=initial_curve, final_curve=final_curve)
