@@ -154,8 +154,13 @@ def dem_sections(result, params):
     The standard error of each DEM input is that of the fitted parameter it started
     from, scaled by the calibration's ratio (the mapping is linear to first order).
     """
-    from peachcal.calibrate import (DEM_INPUTS, REPRESENTATION, TARGET_RMSE_REL, UNITS,
-                                    specimen_from_params)
+    from peachcal.calibrate import (
+        DEM_INPUTS,
+        REPRESENTATION,
+        TARGET_RMSE_REL,
+        UNITS,
+        specimen_from_params,
+    )
 
     creep = params["creep"]["parameters"]
     dem = {"model": result.model, "representation": REPRESENTATION}

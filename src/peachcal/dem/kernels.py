@@ -48,119 +48,131 @@ TOUCH_TOLERANCE = 1e-9
 
 
 @njit(cache=True)
-def _table(tab_t, tab_v, n, t, column):
-    """Linear interpolation in row ``column`` of a padded table, held at its ends."""
+def _table(tab_t, tab_v, tab_n, j, t, column):
+    """Linear interpolation in table j of padded tables, held at its ends."""
+    n = tab_n[j]
     if n == 0:
         return 0.0
-    if t <= tab_t[0]:
-        return tab_v[0, column]
-    if t >= tab_t[n - 1]:
-        return tab_v[n - 1, column]
+    if t <= tab_t[j, 0]:
+        return tab_v[j, 0, column]
+    if t >= tab_t[j, n - 1]:
+        return tab_v[j, n - 1, column]
     lo, hi = 0, n - 1
     while hi - lo > 1:
         mid = (lo + hi) // 2
-        if tab_t[mid] <= t:
+        if tab_t[j, mid] <= t:
             lo = mid
         else:
             hi = mid
-    f = (t - tab_t[lo]) / (tab_t[hi] - tab_t[lo])
-    return tab_v[lo, column] * (1.0 - f) + tab_v[hi, column] * f
+    f = (t - tab_t[j, lo]) / (tab_t[j, hi] - tab_t[j, lo])
+    return tab_v[j, lo, column] * (1.0 - f) + tab_v[j, hi, column] * f
 
 
 @njit(cache=True)
-def wall_displacement(w, t, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t, w_tab_v,
-                      w_tab_n, w_s, out):
-    """Displacement of wall ``w`` from its reference point at time t [m], into ``out``."""
-    kind = w_kind[w]
-    for d in range(3):
-        out[d] = 0.0
-    if kind == SINE:
-        omega = 2.0 * math.pi * w_freq[w]
-        g = math.sin(omega * t + w_phase[w]) - math.sin(w_phase[w])
+def wall_displacements(t, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t, w_tab_v,
+                       w_tab_n, w_s, out):
+    """Displacement of every wall from its reference point at time t [m], into out (nw, 3)."""
+    for j in range(w_kind.shape[0]):
+        kind = w_kind[j]
         for d in range(3):
-            out[d] = w_amp[w, d] * g
-    elif kind == TRACE:
-        for d in range(3):
-            out[d] = _table(w_tab_t[w], w_tab_v[w], w_tab_n[w], t, d)
-    elif kind == LOADED:
-        for d in range(3):
-            out[d] = w_s[w] * w_normal[w, d]
-
-
-@njit(cache=True)
-def _cross(a0, a1, a2, b0, b1, b2, out):
-    out[0] = a1 * b2 - a2 * b1
-    out[1] = a2 * b0 - a0 * b2
-    out[2] = a0 * b1 - a1 * b0
-
-
-@njit(cache=True)
-def _relative_velocity(c, u, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb, vwall,
-                       out, tmp):
-    """Velocity of body a relative to body b at contact c, from the DOF vector u
-    (prescribed wall velocities included)."""
-    a, b = slot_a[c], slot_b[c]
-    ia = 6 * a
-    # rotational part: (l_a w_a + l_b w_b) x n
-    r0 = la[c] * u[ia + 3]
-    r1 = la[c] * u[ia + 4]
-    r2 = la[c] * u[ia + 5]
-    for d in range(3):
-        out[d] = u[ia + d]
-    if slot_wall[c]:
-        if w_kind[b] == LOADED:
-            s_dot = u[6 * n_s + b]
+            out[j, d] = 0.0
+        if kind == SINE:
+            omega = 2.0 * math.pi * w_freq[j]
+            g = math.sin(omega * t + w_phase[j]) - math.sin(w_phase[j])
             for d in range(3):
-                out[d] -= s_dot * nrm[c, d]
+                out[j, d] = w_amp[j, d] * g
+        elif kind == TRACE:
+            for d in range(3):
+                out[j, d] = _table(w_tab_t, w_tab_v, w_tab_n, j, t, d)
+        elif kind == LOADED:
+            for d in range(3):
+                out[j, d] = w_s[j] * w_normal[j, d]
+
+
+@njit(cache=True)
+def _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm, la,
+                        lb, vwall, out):
+    """out[c] = velocity of body a relative to body b at each active contact c, from the
+    DOF vector u and the walls' prescribed velocities vwall[c]."""
+    for q in range(n_active):
+        c = active[q]
+        a, b = slot_a[c], slot_b[c]
+        ia = 6 * a
+        # rotational part: (l_a w_a + l_b w_b) x n
+        r0 = la[c] * u[ia + 3]
+        r1 = la[c] * u[ia + 4]
+        r2 = la[c] * u[ia + 5]
+        w0, w1, w2 = u[ia], u[ia + 1], u[ia + 2]
+        if slot_wall[c]:
+            if w_kind[b] == LOADED:
+                s_dot = u[6 * n_s + b]
+                w0 -= s_dot * nrm[c, 0]
+                w1 -= s_dot * nrm[c, 1]
+                w2 -= s_dot * nrm[c, 2]
+            else:
+                w0 -= vwall[c, 0]
+                w1 -= vwall[c, 1]
+                w2 -= vwall[c, 2]
         else:
-            for d in range(3):
-                out[d] -= vwall[c, d]
-    else:
-        ib = 6 * b
-        for d in range(3):
-            out[d] -= u[ib + d]
-        r0 += lb[c] * u[ib + 3]
-        r1 += lb[c] * u[ib + 4]
-        r2 += lb[c] * u[ib + 5]
-    _cross(r0, r1, r2, nrm[c, 0], nrm[c, 1], nrm[c, 2], tmp)
-    for d in range(3):
-        out[d] -= tmp[d]
+            ib = 6 * b
+            w0 -= u[ib]
+            w1 -= u[ib + 1]
+            w2 -= u[ib + 2]
+            r0 += lb[c] * u[ib + 3]
+            r1 += lb[c] * u[ib + 4]
+            r2 += lb[c] * u[ib + 5]
+        out[c, 0] = w0 - (r1 * nrm[c, 2] - r2 * nrm[c, 1])
+        out[c, 1] = w1 - (r2 * nrm[c, 0] - r0 * nrm[c, 2])
+        out[c, 2] = w2 - (r0 * nrm[c, 1] - r1 * nrm[c, 0])
 
 
 @njit(cache=True)
-def _scatter(c, f, scale, y, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb, tmp):
-    """y += scale * (generalised force of the contact force f [on a] on every DOF)."""
-    a, b = slot_a[c], slot_b[c]
-    ia = 6 * a
-    _cross(nrm[c, 0], nrm[c, 1], nrm[c, 2], f[0], f[1], f[2], tmp)  # n x f
-    for d in range(3):
-        y[ia + d] += scale * f[d]
-        y[ia + 3 + d] -= scale * la[c] * tmp[d]
-    if slot_wall[c]:
-        if w_kind[b] == LOADED:
-            y[6 * n_s + b] -= scale * (f[0] * nrm[c, 0] + f[1] * nrm[c, 1] + f[2] * nrm[c, 2])
-    else:
-        ib = 6 * b
-        for d in range(3):
-            y[ib + d] -= scale * f[d]
-            y[ib + 3 + d] -= scale * lb[c] * tmp[d]
+def _scatter(forces, scale, y, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm,
+             la, lb):
+    """y += scale * (generalised forces on every DOF of the contact forces forces[c] on a)."""
+    for q in range(n_active):
+        c = active[q]
+        a, b = slot_a[c], slot_b[c]
+        ia = 6 * a
+        f0, f1, f2 = forces[c, 0], forces[c, 1], forces[c, 2]
+        n0, n1, n2 = nrm[c, 0], nrm[c, 1], nrm[c, 2]
+        t0 = n1 * f2 - n2 * f1  # n x f
+        t1 = n2 * f0 - n0 * f2
+        t2 = n0 * f1 - n1 * f0
+        y[ia] += scale * f0
+        y[ia + 1] += scale * f1
+        y[ia + 2] += scale * f2
+        y[ia + 3] -= scale * la[c] * t0
+        y[ia + 4] -= scale * la[c] * t1
+        y[ia + 5] -= scale * la[c] * t2
+        if slot_wall[c]:
+            if w_kind[b] == LOADED:
+                y[6 * n_s + b] -= scale * (f0 * n0 + f1 * n1 + f2 * n2)
+        else:
+            ib = 6 * b
+            y[ib] -= scale * f0
+            y[ib + 1] -= scale * f1
+            y[ib + 2] -= scale * f2
+            y[ib + 3] -= scale * lb[c] * t0
+            y[ib + 4] -= scale * lb[c] * t1
+            y[ib + 5] -= scale * lb[c] * t2
 
 
 @njit(cache=True)
 def _apply(u, y, dt, n_s, mass_dof, free, active, n_active, slot_a, slot_b, slot_wall,
-           w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, w, f, tmp):
+           w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, wrel, forces):
     """y = (M + dt C) u on the free DOFs (prescribed wall velocities excluded)."""
     for k in range(u.shape[0]):
         y[k] = mass_dof[k] * u[k]
+    _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm, la,
+                        lb, zero_wall, wrel)
     for q in range(n_active):
         c = active[q]
-        _relative_velocity(c, u, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
-                           zero_wall, w, tmp)
-        wn = w[0] * nrm[c, 0] + w[1] * nrm[c, 1] + w[2] * nrm[c, 2]
+        wn = wrel[c, 0] * nrm[c, 0] + wrel[c, 1] * nrm[c, 1] + wrel[c, 2] * nrm[c, 2]
         for d in range(3):
-            wt = w[d] - wn * nrm[c, d]
-            f[d] = -b_eff[c] * wn * nrm[c, d] - cs_eff[c] * wt
-        _scatter(c, f, -dt, y, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb, tmp)
+            forces[c, d] = -b_eff[c] * wn * nrm[c, d] - cs_eff[c] * (wrel[c, d] - wn * nrm[c, d])
+    _scatter(forces, -dt, y, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm,
+             la, lb)
     for k in range(u.shape[0]):
         if free[k] == 0.0:
             y[k] = u[k]
@@ -168,13 +180,12 @@ def _apply(u, y, dt, n_s, mass_dof, free, active, n_active, slot_a, slot_b, slot
 
 @njit(cache=True)
 def _solve(u, rhs, dt, n_s, mass_dof, free, diag, active, n_active, slot_a, slot_b,
-           slot_wall, w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, tol, scratch, w, f,
-           tmp):
+           slot_wall, w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, tol, r, z, p, ap, wrel,
+           forces):
     """Jacobi-preconditioned CG for (M + dt C) u = rhs, u warm-started. Returns the
     number of iterations, or -1 without convergence."""
-    r, z, p, ap = scratch[0], scratch[1], scratch[2], scratch[3]
     _apply(u, ap, dt, n_s, mass_dof, free, active, n_active, slot_a, slot_b, slot_wall,
-           w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, w, f, tmp)
+           w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, wrel, forces)
     rz = 0.0
     rmax = 0.0
     for k in range(u.shape[0]):
@@ -188,7 +199,7 @@ def _solve(u, rhs, dt, n_s, mass_dof, free, diag, active, n_active, slot_a, slot
         if it >= MAX_CG_ITERATIONS:
             return -1
         _apply(p, ap, dt, n_s, mass_dof, free, active, n_active, slot_a, slot_b, slot_wall,
-               w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, w, f, tmp)
+               w_kind, nrm, la, lb, b_eff, cs_eff, zero_wall, wrel, forces)
         pap = 0.0
         for k in range(u.shape[0]):
             pap += p[k] * ap[k]
@@ -230,13 +241,17 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
     second-element overlap delta2, flow dflow [m] and last normal force fprev [N].
     u_prev : (6 n + nw,) the DOF velocities one step back (for the warm start).
     energy : (4,) kinetic, elastic, gravity potential [J] and work put in so far.
-    counters : (3,) steps done, CG iterations, largest state passes.
+    counters : (3,) steps done, CG iterations and velocity solves (state passes), in total.
     Returns OK or an error status; the state is then that of the failed step.
     """
     n_s = pos.shape[0]
     n_w = w_point.shape[0]
     n_dof = 6 * n_s + n_w
     n_slots = slot_a.shape[0]
+    slot_law = np.empty(n_slots, dtype=np.int64)
+    for c in range(n_slots):
+        mb = mat_w[slot_b[c]] if slot_wall[c] else mat_s[slot_b[c]]
+        slot_law[c] = law_index[mat_s[slot_a[c]], mb]
 
     mass_dof = np.empty(n_dof)
     for i in range(n_s):
@@ -249,7 +264,12 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
     u = np.empty(n_dof)
     rhs = np.empty(n_dof)
     diag = np.empty(n_dof)
-    scratch = np.empty((4, n_dof))
+    cg_r = np.empty(n_dof)
+    cg_z = np.empty(n_dof)
+    cg_p = np.empty(n_dof)
+    cg_ap = np.empty(n_dof)
+    wrel = np.zeros((n_slots, 3))
+    forces = np.zeros((n_slots, 3))
     active = np.empty(n_slots, dtype=np.int64)
     nrm = np.zeros((n_slots, 3))
     la = np.zeros(n_slots)
@@ -270,20 +290,16 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                                                  + ext_force[i, 2] ** 2) / mass[i])
     wdisp0 = np.zeros((n_w, 3))
     wdisp1 = np.zeros((n_w, 3))
-    w = np.zeros(3)
-    f = np.zeros(3)
-    tmp = np.zeros(3)
     tmp2 = np.zeros(3)
 
     for _step in range(n_steps):
         t0 = time[0]
         t1 = t0 + dt
         # --- walls: position now, mean velocity over the step -----------------------
-        for j in range(n_w):
-            wall_displacement(j, t0, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t,
-                              w_tab_v, w_tab_n, w_s, wdisp0[j])
-            wall_displacement(j, t1, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t,
-                              w_tab_v, w_tab_n, w_s, wdisp1[j])
+        wall_displacements(t0, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t, w_tab_v,
+                           w_tab_n, w_s, wdisp0)
+        wall_displacements(t1, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t, w_tab_v,
+                           w_tab_n, w_s, wdisp1)
 
         # --- contacts: geometry and the explicit parts of their forces ---------------
         n_active = 0
@@ -295,7 +311,7 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 ext_force[i, 0] ** 2 + ext_force[i, 1] ** 2 + ext_force[i, 2] ** 2))
         for j in range(n_w):
             if w_kind[j] == LOADED:
-                force_scale = max(force_scale, abs(_table(w_tab_t[j], w_tab_v[j], w_tab_n[j],
+                force_scale = max(force_scale, abs(_table(w_tab_t, w_tab_v, w_tab_n, j,
                                                           t1, 0)))
         for c in range(n_slots):
             a, b = slot_a[c], slot_b[c]
@@ -307,7 +323,6 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 for d in range(3):
                     nrm[c, d] = w_normal[b, d]
                     vwall[c, d] = (wdisp1[b, d] - wdisp0[b, d]) / dt
-                law = laws[law_index[mat_s[a], mat_w[b]]]
                 la[c] = radius[a] - 0.5 * dl
                 lb[c] = 0.0
             else:
@@ -319,7 +334,6 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 if dist > 0.0:
                     for d in range(3):
                         nrm[c, d] = (pos[a, d] - pos[b, d]) / dist
-                law = laws[law_index[mat_s[a], mat_s[b]]]
                 la[c] = radius[a] - 0.5 * dl
                 lb[c] = radius[b] - 0.5 * dl
             delta[c] = dl
@@ -339,8 +353,10 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                     fprev[c] = 0.0
                     for d in range(3):
                         shear[c, d] = 0.0
-                if law[CN2] > 0.0 or law[KN2] > 0.0:
-                    delta2[c] = law[CN2] * delta2[c] / dt / (law[CN2] / dt + law[KN2])
+                li = slot_law[c]
+                if laws[li, CN2] > 0.0 or laws[li, KN2] > 0.0:
+                    delta2[c] = laws[li, CN2] * delta2[c] / dt / (laws[li, CN2] / dt
+                                                                  + laws[li, KN2])
                 continue
             rmin = radius[a] if slot_wall[c] else min(radius[a], radius[b])
             if dl > MAX_OVERLAP_SHARE * rmin:
@@ -350,8 +366,8 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
             if speculative[c]:
                 # no spring, no shear: only the dashpot, on the approach beyond the gap
                 # (d+ = d + dt d' > 0); a force < 0 clips it, as for any contact
-                b_full[c] = law[CN]
-                a_expl[c] = law[CN] * dl / dt
+                b_full[c] = laws[slot_law[c], CN]
+                a_expl[c] = laws[slot_law[c], CN] * dl / dt
                 trial_state[c] = STICK
                 for d in range(3):
                     f_tan[c, d] = 0.0
@@ -360,8 +376,10 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 state[c] = STICK
             # normal: the series chain eliminated by backward Euler (docs/dem.md §2);
             # a plain KV contact gives a = kn * delta and b = cn exactly (YADE's law)
-            kn, cn = law[KN], law[CN]
-            k_inst, kn2, cn2, c_flow = law[K_INST], law[KN2], law[CN2], law[C_FLOW]
+            li = slot_law[c]
+            kn, cn = laws[li, KN], laws[li, CN]
+            k_inst, kn2 = laws[li, K_INST], laws[li, KN2]
+            cn2, c_flow = laws[li, CN2], laws[li, C_FLOW]
             d_inst = fprev[c] / k_inst if k_inst > 0.0 else 0.0
             d1 = dl - d_inst - delta2[c] - dflow[c]
             den = 1.0
@@ -416,34 +434,32 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                     rhs[6 * i + d] += dt * (mass[i] * gravity[d] + ext_force[i, d])
             for j in range(n_w):
                 if w_kind[j] == LOADED:
-                    load = _table(w_tab_t[j], w_tab_v[j], w_tab_n[j], t1, 0)
+                    load = _table(w_tab_t, w_tab_v, w_tab_n, j, t1, 0)
                     g_n = (gravity[0] * w_normal[j, 0] + gravity[1] * w_normal[j, 1]
                            + gravity[2] * w_normal[j, 2])
                     rhs[6 * n_s + j] += dt * (load + w_mass[j] * g_n)
             for q in range(n_active):
                 c = active[q]
                 st = trial_state[c]
-                law = laws[law_index[mat_s[slot_a[c]],
-                                     mat_w[slot_b[c]] if slot_wall[c] else mat_s[slot_b[c]]]]
                 if st == CLIPPED:
                     b_eff[c] = 0.0
                     cs_eff[c] = 0.0
+                    for d in range(3):
+                        forces[c, d] = 0.0
                     continue
                 b_eff[c] = b_full[c]
-                cs_eff[c] = law[CS] if st == STICK and not speculative[c] else 0.0
+                cs_eff[c] = laws[slot_law[c], CS] if st == STICK and not speculative[c] else 0.0
                 # explicit force on a: normal spring part and shear (elastic or slip)
                 for d in range(3):
-                    f[d] = a_expl[c] * nrm[c, d] + (shear[c, d] if st == STICK and not
-                                                    speculative[c] else f_tan[c, d])
+                    forces[c, d] = a_expl[c] * nrm[c, d] + (
+                        shear[c, d] if st == STICK and not speculative[c] else f_tan[c, d])
                 # prescribed wall velocity: its drag through the dashpots is known
                 if slot_wall[c] and w_kind[slot_b[c]] != LOADED:
                     vn = (vwall[c, 0] * nrm[c, 0] + vwall[c, 1] * nrm[c, 1]
                           + vwall[c, 2] * nrm[c, 2])
                     for d in range(3):
-                        f[d] += b_eff[c] * vn * nrm[c, d] + cs_eff[c] * (vwall[c, d]
-                                                                         - vn * nrm[c, d])
-                _scatter(c, f, dt, rhs, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
-                         tmp)
+                        forces[c, d] += b_eff[c] * vn * nrm[c, d] + cs_eff[c] * (
+                            vwall[c, d] - vn * nrm[c, d])
                 # Jacobi preconditioner: the diagonal of dt C
                 a, b = slot_a[c], slot_b[c]
                 for d in range(3):
@@ -457,31 +473,32 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                         diag[6 * b + 3 + d] += rot * lb[c] ** 2
                 if slot_wall[c] and w_kind[b] == LOADED:
                     diag[6 * n_s + b] += dt * b_eff[c]
+            _scatter(forces, dt, rhs, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
+                     nrm, la, lb)
             iterations = _solve(u, rhs, dt, n_s, mass_dof, free, diag, active, n_active,
                                 slot_a, slot_b, slot_wall, w_kind, nrm, la, lb, b_eff, cs_eff,
-                                zero_wall, tol, scratch, w, f, tmp)
+                                zero_wall, tol, cg_r, cg_z, cg_p, cg_ap, wrel, forces)
             if iterations < 0:
                 return SOLVER_FAILED
             counters[1] += iterations
             # contact states implied by u+: clipped normal force, Coulomb sliding
             changed = False
+            _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
+                                nrm, la, lb, vwall, wrel)
             for q in range(n_active):
                 c = active[q]
-                law = laws[law_index[mat_s[slot_a[c]],
-                                     mat_w[slot_b[c]] if slot_wall[c] else mat_s[slot_b[c]]]]
-                _relative_velocity(c, u, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
-                                   vwall, w, tmp)
-                wn = w[0] * nrm[c, 0] + w[1] * nrm[c, 1] + w[2] * nrm[c, 2]
+                wn = wrel[c, 0] * nrm[c, 0] + wrel[c, 1] * nrm[c, 1] + wrel[c, 2] * nrm[c, 2]
                 fn = a_expl[c] - b_full[c] * wn
                 if fn < 0.0:
                     new_state = CLIPPED
                 elif speculative[c]:
                     new_state = STICK
                 else:
-                    limit = law[MU] * fn
+                    limit = laws[slot_law[c], MU] * fn
                     trial = 0.0
                     for d in range(3):
-                        tmp2[d] = shear[c, d] - law[KS] * dt * (w[d] - wn * nrm[c, d])
+                        tmp2[d] = shear[c, d] - laws[slot_law[c], KS] * dt * (
+                            wrel[c, d] - wn * nrm[c, d])
                         trial += tmp2[d] ** 2
                     trial = math.sqrt(trial)
                     if trial > limit:
@@ -495,7 +512,7 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                     trial_state[c] = new_state
             if not changed or passes >= MAX_STATE_PASSES:
                 break
-        counters[2] = max(counters[2], passes)
+        counters[2] += passes
 
         # --- update: positions, contact histories, energy -----------------------------
         work = 0.0
@@ -515,16 +532,15 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
         for j in range(n_w):
             if w_kind[j] == LOADED:
                 w_sdot[j] = u[6 * n_s + j]
-                work += dt * _table(w_tab_t[j], w_tab_v[j], w_tab_n[j], t1, 0) * w_sdot[j]
+                work += dt * _table(w_tab_t, w_tab_v, w_tab_n, j, t1, 0) * w_sdot[j]
                 w_s[j] += dt * w_sdot[j]
         elastic = 0.0
+        _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm,
+                            la, lb, vwall, wrel)
         for q in range(n_active):
             c = active[q]
-            law = laws[law_index[mat_s[slot_a[c]],
-                                 mat_w[slot_b[c]] if slot_wall[c] else mat_s[slot_b[c]]]]
             st = trial_state[c]
-            _relative_velocity(c, u, n_s, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
-                               vwall, w, tmp)
+            w = wrel[c]
             wn = w[0] * nrm[c, 0] + w[1] * nrm[c, 1] + w[2] * nrm[c, 2]
             fn = 0.0 if st == CLIPPED else a_expl[c] - b_full[c] * wn
             if speculative[c]:
@@ -537,7 +553,7 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 continue
             for d in range(3):
                 if st == STICK:
-                    shear[c, d] -= law[KS] * dt * (w[d] - wn * nrm[c, d])
+                    shear[c, d] -= laws[slot_law[c], KS] * dt * (w[d] - wn * nrm[c, d])
                 elif st == SLIP:
                     shear[c, d] = f_tan[c, d]
                 else:
@@ -547,11 +563,13 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 mag = math.sqrt(shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2)
                 if mag > 0.0:
                     for d in range(3):
-                        shear[c, d] *= law[MU] * fn / mag
-            if law[CN2] > 0.0 or law[KN2] > 0.0:
-                delta2[c] = (law[CN2] * delta2[c] / dt + fn) / (law[CN2] / dt + law[KN2])
-            if law[C_FLOW] > 0.0:
-                dflow[c] += dt * fn / law[C_FLOW]
+                        shear[c, d] *= laws[slot_law[c], MU] * fn / mag
+            li = slot_law[c]
+            if laws[li, CN2] > 0.0 or laws[li, KN2] > 0.0:
+                delta2[c] = (laws[li, CN2] * delta2[c] / dt + fn) / (laws[li, CN2] / dt
+                                                                     + laws[li, KN2])
+            if laws[slot_law[c], C_FLOW] > 0.0:
+                dflow[c] += dt * fn / laws[slot_law[c], C_FLOW]
             fprev[c] = fn
             state[c] = st
             # power of a prescribed wall on the sphere it pushes
@@ -559,18 +577,18 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 for d in range(3):
                     tot = fn * nrm[c, d] + shear[c, d]
                     if st == STICK:
-                        tot -= law[CS] * (w[d] - wn * nrm[c, d])
+                        tot -= laws[slot_law[c], CS] * (w[d] - wn * nrm[c, d])
                     work += dt * tot * vwall[c, d]
-            d1 = delta[c] + dt * (-wn) - (fn / law[K_INST] if law[K_INST] > 0.0 else 0.0) \
-                - delta2[c] - dflow[c]
-            elastic += 0.5 * law[KN] * d1 * d1
-            if law[K_INST] > 0.0:
-                elastic += 0.5 * fn * fn / law[K_INST]
-            if law[KN2] > 0.0:
-                elastic += 0.5 * law[KN2] * delta2[c] ** 2
-            if law[KS] > 0.0:
+            d_inst = fn / laws[li, K_INST] if laws[li, K_INST] > 0.0 else 0.0
+            d1 = delta[c] + dt * (-wn) - d_inst - delta2[c] - dflow[c]
+            elastic += 0.5 * laws[slot_law[c], KN] * d1 * d1
+            if laws[slot_law[c], K_INST] > 0.0:
+                elastic += 0.5 * fn * fn / laws[slot_law[c], K_INST]
+            if laws[slot_law[c], KN2] > 0.0:
+                elastic += 0.5 * laws[slot_law[c], KN2] * delta2[c] ** 2
+            if laws[slot_law[c], KS] > 0.0:
                 elastic += 0.5 * (shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2) \
-                    / law[KS]
+                    / laws[slot_law[c], KS]
         kinetic = 0.0
         potential = 0.0
         for i in range(n_s):

@@ -236,11 +236,11 @@ class PackedScene:
     def overlap(self, a, b, wall=False):
         """Current geometric overlap [m] between sphere a and sphere or wall b."""
         if wall:
-            disp = np.zeros(3)
-            kernels.wall_displacement(b, self.time[0], self.w_kind, self.w_normal, self.w_amp,
-                                      self.w_freq, self.w_phase, self.w_tab_t, self.w_tab_v,
-                                      self.w_tab_n, self.w_s, disp)
-            h = (self.pos[a] - self.w_point[b] - disp) @ self.w_normal[b]
+            disp = np.zeros((len(self.w_kind), 3))
+            kernels.wall_displacements(self.time[0], self.w_kind, self.w_normal, self.w_amp,
+                                       self.w_freq, self.w_phase, self.w_tab_t, self.w_tab_v,
+                                       self.w_tab_n, self.w_s, disp)
+            h = (self.pos[a] - self.w_point[b] - disp[b]) @ self.w_normal[b]
             return float(self.radius[a] - h)
         return float(self.radius[a] + self.radius[b] - np.linalg.norm(self.pos[a] - self.pos[b]))
 
