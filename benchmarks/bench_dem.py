@@ -92,13 +92,17 @@ def box(quick):
     mine, _ = peachcal_run(scene, window, overlaps)
     for dt, label in ((PAPER_DT, "YADE (paper's dt)"), (2e-6, "YADE (stable dt)")):
         records, yinfo = run_yade(scene, dt, [window])
-        theirs = np.array([records[0].get((i, 0, True), 0.0) for i in range(12)]
-                          + [records[0].get((i, i + 12, False), 0.0) for i in range(12)])
-        agreement = np.max(np.abs(mine - theirs) / np.maximum(np.abs(theirs), 1e-12))
+        theirs = np.array([records[0].get((i, 0, True), np.nan) for i in range(12)]
+                          + [records[0].get((i, i + 12, False), np.nan) for i in range(12)])
+        lost = int(np.sum(~np.isfinite(theirs)))
+        kept = np.isfinite(theirs)
+        agreement = np.max(np.abs(mine[kept] - theirs[kept]) / np.abs(theirs[kept])) \
+            if kept.any() else float("nan")
+        text = (f"largest per-contact overlap difference to peachcal at {window:g} s: "
+                f"{agreement:.3g}" + (f"; {lost} of 24 load-bearing contacts lost" if lost
+                                      else ""))
         sim_s = row("box24", label, {"steps": yinfo["steps"], "wall": yinfo["wall_seconds"],
-                                      "dt": dt, "sim": window},
-                    f"largest per-contact overlap difference to peachcal at {window:g} s: "
-                    f"{agreement:.1%}")
+                                      "dt": dt, "sim": window}, text)
         if dt == PAPER_DT:
             print(f"{'':<6} ratio peachcal / YADE at the paper's dt: {ours / sim_s:,.1f}x "
                   "in simulated seconds per wall second")

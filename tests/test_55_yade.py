@@ -7,6 +7,7 @@ must agree within 1 %.
 """
 
 import math
+import os
 
 import pytest
 
@@ -15,8 +16,11 @@ from peachcal.dem.run import Simulation
 from peachcal.dem.scene import Scene, Wall
 from peachcal.dem.yade import run_yade, yade_executable
 
+# skipped on a machine without YADE, but never in CI (.ci/run installs it): there a
+# missing yade fails the cross-checks instead of hiding them
 pytestmark = [pytest.mark.yade,
-              pytest.mark.skipif(yade_executable() is None, reason="yade not installed")]
+              pytest.mark.skipif(yade_executable() is None and not os.environ.get("CI"),
+                                 reason="yade not installed (apt-get install -y yade)")]
 
 R = 0.05911 / 2
 FRUIT = Material(kn=1044.0, cn=38750.0, ks=522.0, cs=0.0, mu=0.512, density=1032.0)

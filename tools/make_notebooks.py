@@ -90,6 +90,74 @@ print(export.dump_yaml({"creep": {"parameters": loaded["creep"]["parameters"]}})
 ]
 
 
+DEM_CALIBRATION = [
+    ("md", """# 02 — The embedded DEM and the calibration of its creep test
+
+The paper ran its creep test inside YADE and corrected the inputs by hand until
+the DEM curve overlaid the fitted one. peachcal does it with its own Numba DEM,
+whose integrator treats the dashpots implicitly (docs/dem.md): stable and
+accurate at steps far beyond the explicit limit 2m/c that the paper's 8e-6 s
+already violates. The lab data are the shipped **synthetic** files."""),
+    ("code", """import warnings
+
+import numpy as np
+import pandas as pd
+
+from peachcal import export, plotting
+from peachcal.calibrate import calibrate_dem
+from peachcal.demo import shipped_data_dir
+from peachcal.dem.builders import PAPER_FRUIT, PAPER_WOOD, pressed_sphere
+from peachcal.dem.contact import combine, stability_dt
+from peachcal.dem.run import Simulation
+from peachcal.fit import fit_creep, fit_friction
+from peachcal.load import read_creep_csv, read_friction_csv
+
+warnings.simplefilter("ignore")
+data = shipped_data_dir()
+tests = [read_creep_csv(p) for p in sorted((data / "creep").glob("*.csv"))]
+params = {"creep": export.creep_document([fit_creep(t, "kv") for t in tests]),
+          "friction": export.friction_document(
+              fit_friction([read_friction_csv(data / "friction" / "shear_box.csv")])),
+          "fruit": export.fruit_section(tests)}
+{k: round(v["value"], 1) for k, v in params["creep"]["parameters"].items()}"""),
+    ("md", """## Why the paper's step is too large, and ours is not
+
+For a fruit on wood, K = 943.86 N/m and C = 38750 N s/m (YADE's series rule with
+wood's c_n = 0 skipped). An explicit scheme needs dt < 2m/C; the implicit dashpot
+moves the limit to about twice the retardation time."""),
+    ("code", """law = combine(PAPER_FRUIT, PAPER_WOOD)
+mass = pressed_sphere().masses[0]
+sim = Simulation(pressed_sphere())
+pd.Series({"explicit limit 2m/C [s]": 2 * mass / law.cn,
+           "paper's dt [s]": 8e-6,
+           "peachcal stability limit [s]": stability_dt(law, mass),
+           "peachcal automatic dt [s]": sim.dt})"""),
+    ("md", """## Check: a sphere pressed on a plate follows the Kelvin–Voigt creep curve
+
+At the automatic step (0.08 s, 10 000 times the paper's) the error stays below
+0.1 % of F/K."""),
+    ("code", """times = np.linspace(0, 300, 301)[1:]
+out = np.array(sim.record(times, lambda p: (p.time[0], p.overlap(0, 0, wall=True))))
+exact = 2.5 / law.kn * (1 - np.exp(-out[:, 0] * law.kn / law.cn))
+print(f"largest error: {np.max(np.abs(out[:, 1] - exact)) / (2.5 / law.kn):.1e} of F/K "
+      f"in {sim.steps} steps, {sim.wall_time:.3f} s")"""),
+    ("md", """## Calibration: the DEM creep test iterated until it overlays the fit
+
+The specimen is one sphere of its volume between a fixed base and a loaded
+platen: two contacts in series, so the fitted k used naively as k_n gives twice
+the creep. The optimizer finds the inputs that close the gap."""),
+    ("code", """result = calibrate_dem(params)
+sections = export.dem_sections(result, params)
+print(f"rmse_rel {result.rmse_rel_initial:.1%} (naive) -> {result.rmse_rel:.1e} in "
+      f"{result.iterations} iterations, {result.dem_runs} DEM runs, {result.wall_time:.1f} s")
+pd.DataFrame({"naive": result.initial_inputs, "calibrated": result.inputs})"""),
+    ("code", "plotting.calibration_figure(result)"),
+    ("md", "The `dem` section that simulate-box will read:"),
+    ("code", """shown = {k: sections["dem"][k] for k in ("kn", "cn", "mu", "dt")}
+print(export.dump_yaml({"dem": shown}))"""),
+]
+
+
 def build(cells):
     nb = nbf.v4.new_notebook()
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
@@ -101,5 +169,7 @@ def build(cells):
 
 if __name__ == "__main__":
     ROOT.mkdir(exist_ok=True)
-    nbf.write(build(LAB_FITS), ROOT / "01_lab_fits.ipynb")
-    print(f"wrote {ROOT / '01_lab_fits.ipynb'}")
+    for name, cells in (("01_lab_fits.ipynb", LAB_FITS),
+                        ("02_dem_calibration.ipynb", DEM_CALIBRATION)):
+        nbf.write(build(cells), ROOT / name)
+        print(f"wrote {ROOT / name}")

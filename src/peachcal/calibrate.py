@@ -3,7 +3,7 @@
 The paper ran the creep test inside YADE and "corrected the input values until
 both programs presented overlapped curves". Here the same loop is automatic.
 
-The specimen as a DEM scene (docs/dem.md §5): one sphere of the specimen's
+The specimen as a DEM scene (docs/dem.md §4): one sphere of the specimen's
 volume (12 x 10 mm cylinder -> radius 6.08 mm) and the fruit's density, on a
 fixed rigid base, pressed by a rigid loaded platen (a wall of 1 g moving along
 its normal) under the test's load; gravity off (the platen's weight is part of

@@ -1,8 +1,9 @@
 """``peachcal demo``: the pipeline as far as it exists, on the shipped data, into one
 folder with params.yaml, figures and report.md.
 
-Today that is the lab stage: every shipped creep specimen fitted with the paper's
-KV model, the shear-box friction fit, one params.yaml and a report that says
+Today that is the lab stage and the DEM calibration: every shipped creep specimen
+fitted with the paper's KV model, the shear-box friction fit, the DEM creep test
+calibrated against the population fit, one params.yaml, and a report that says
 which fits leave a structured residual (the later diagnosis explains those).
 """
 
@@ -10,6 +11,7 @@ from importlib import resources
 from pathlib import Path
 
 from peachcal import __version__, export, plotting
+from peachcal.calibrate import calibrate_dem
 from peachcal.errors import InputError
 from peachcal.fit import fit_creep, fit_friction
 from peachcal.load import read_creep_csv, read_friction_csv
@@ -46,12 +48,16 @@ def run_demo(out_dir, data_dir=None):
         raise InputError("--out names a file, expected a folder", file=out_dir)
     params = {"creep": creep_doc, "friction": friction_doc,
               "fruit": export.fruit_section(tests)}
+    calibration = calibrate_dem(params)
+    params.update(export.dem_sections(calibration, params))
     files = {
         "creep_fit.png": plotting.figure_bytes(plotting.creep_figure(creep_fits),
                                                "creep_fit.png"),
         "friction_fit.png": plotting.figure_bytes(plotting.friction_figure(friction_fit),
                                                   "friction_fit.png"),
-        "report.md": report(creep_doc, friction_doc, data),
+        "dem_calibration.png": plotting.figure_bytes(plotting.calibration_figure(calibration),
+                                                     "dem_calibration.png"),
+        "report.md": report(creep_doc, friction_doc, params["calibration"], params["dem"], data),
     }
     out_dir.mkdir(parents=True, exist_ok=True)
     # a fresh document each run: the demo never merges into an older one
@@ -62,7 +68,9 @@ def run_demo(out_dir, data_dir=None):
             "creep": {"model": creep_doc["model"],
                       "parameters": creep_doc["parameters"],
                       "structured_specimens": creep_doc["diagnosis"]["structured_specimens"]},
-            "friction": {"mu": friction_doc["parameters"]["mu"]}}
+            "friction": {"mu": friction_doc["parameters"]["mu"]},
+            "calibration": {k: params["calibration"][k] for k in
+                            ("iterations", "rmse_rel_initial", "rmse_rel", "converged")}}
 
 
 def _pm(p, fmt=".4g"):
@@ -70,7 +78,7 @@ def _pm(p, fmt=".4g"):
     return f"{format(p['value'], fmt)} ± {err}"
 
 
-def report(creep_doc, friction_doc, data_dir):
+def report(creep_doc, friction_doc, calibration, dem, data_dir):
     """The demo's report.md."""
     lines = [
         "# peachcal demo report",
@@ -129,6 +137,24 @@ def report(creep_doc, friction_doc, data_dir):
         "![friction fit](friction_fit.png)",
         "",
     ]
+    lines += [
+        "## DEM creep test calibrated to the fit",
+        "",
+        f"The DEM specimen: {dem['representation']}. Starting from the fitted values "
+        f"used naively as DEM inputs (the paper's starting point) the DEM curve misses "
+        f"the fit by rmse_rel "
+        f"{calibration['rmse_rel_initial']:.1%} of F/k; after {calibration['iterations']} "
+        f"iterations ({calibration['dem_runs']} DEM runs, {calibration['wall_time_s']:.1f} s) "
+        f"it is {calibration['rmse_rel']:.2g} (target ≤ {calibration['target_rmse_rel']:.1%}"
+        f"; {'converged' if calibration['converged'] else 'NOT converged'}).",
+        "",
+        "| DEM input | fitted value used naively | calibrated |",
+        "|---|---|---|",
+    ]
+    for name, start in calibration["initial"].items():
+        lines.append(f"| {name} [{start['unit']}] | {start['value']:.5g} | "
+                     f"{dem[name]['value']:.5g} |")
+    lines += ["", "![DEM calibration](dem_calibration.png)", ""]
     notes = creep_doc.get("warnings", []) + friction_doc.get("warnings", [])
     if notes:
         lines += ["## Warnings", ""] + [f"- {w}" for w in notes] + [""]

@@ -92,7 +92,7 @@ def stability_dt(law, m_eff):
 
     For a spring k integrated explicitly beside a dashpot c treated implicitly, on a
     mass m, the step is stable while dt < c/k + sqrt((c/k)^2 + 4 m/k) (docs/dem.md
-    §3): 2 sqrt(m/k) without damping, about 2 c/k (twice the retardation time) when
+    §2): 2 sqrt(m/k) without damping, about 2 c/k (twice the retardation time) when
     over-damped. The series elements are implicit and set no limit.
     """
     limit = math.inf

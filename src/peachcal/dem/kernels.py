@@ -337,7 +337,7 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 la[c] = radius[a] - 0.5 * dl
                 lb[c] = radius[b] - 0.5 * dl
             delta[c] = dl
-            # a gap this step can close is a speculative contact (docs/dem.md §3)
+            # a gap this step can close is a speculative contact (docs/dem.md §2)
             closing = 0.0
             for d in range(3):
                 rel = vel[a, d] - (vwall[c, d] if slot_wall[c] else vel[b, d])
