@@ -214,3 +214,38 @@ def test_auto_dt_uses_the_excitation_and_the_contacts():
     law = combine(FRUIT, WOOD)
     assert auto_dt([(law, MASS)]) == pytest.approx(0.002 * law.cn / law.kn)
     assert auto_dt([(law, MASS)], [1 / 12.0]) == pytest.approx(1 / 12.0 / 64)
+
+
+def test_trace_wall_moves_like_the_sine_it_samples():
+    t = np.linspace(0.0, 3.0, 20001)
+    z = 1e-3 * np.sin(2 * math.pi * 12.0 * t)
+    trace = np.column_stack([np.zeros_like(t), np.zeros_like(t), z])
+
+    def run(wall):
+        scene = Scene(materials=[FRUIT, WOOD], positions=[[0, 0, R], [0, 0, 3 * R]],
+                      radii=R, sphere_material=0, walls=[wall])
+        sim = Simulation(scene, dt=1 / 12.0 / 64)
+        return np.array(sim.record(np.linspace(0.25, 3.0, 12),
+                                   lambda p: (p.overlap(0, 0, wall=True), p.overlap(0, 1))))
+
+    sine = run(Wall((0, 0, 0), (0, 0, 1), 1, kind="sine", amplitude=(0, 0, 1e-3),
+                    frequency=12.0))
+    sampled = run(Wall((0, 0, 0), (0, 0, 1), 1, kind="trace", times=t, values=trace))
+    np.testing.assert_allclose(sampled, sine, rtol=1e-3)
+
+
+def test_non_finite_state_is_stopped():
+    scene = _creep_scene()
+    scene.velocities[0, 2] = np.nan
+    with pytest.raises(SimulationError, match="non-finite|moved more"):
+        Simulation(scene).run_until(1.0)
+
+
+def test_a_step_above_the_stability_limit_is_refused():
+    mat = Material(kn=2000.0, cn=0.0, density=1032.0)
+    scene = Scene(materials=[mat, Material(kn=0.0)], positions=[[0, 0, R]], radii=R,
+                  sphere_material=0, walls=[Wall((0, 0, 0), (0, 0, 1), 1)])
+    limit = scene.stability_dt()
+    assert limit == pytest.approx(2 * math.sqrt(MASS / 2000.0))
+    with pytest.raises(SimulationError, match="above the stability limit"):
+        Simulation(scene, dt=1.01 * limit)
