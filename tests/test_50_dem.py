@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from peachcal.dem.contact import Material, auto_dt, combine, series
+from peachcal.dem.contact import STEPS_PER_EXCITATION, Material, auto_dt, combine, series
 from peachcal.dem.run import Simulation
 from peachcal.dem.scene import Scene, Wall
 from peachcal.errors import SimulationError
@@ -88,8 +88,9 @@ def _bounce(dt=None):
     sim = Simulation(scene, dt=dt)
     e0 = MASS * G * (R + 0.01)
     errors = []
-    for t in np.arange(0.005, 3.0, 0.005):  # about ten bounces
-        sim.run_until(t)
+    chunk = max(1, round(0.005 / sim.dt))  # whole steps: the energy is read between steps
+    while sim.time < 3.0:  # about ten bounces
+        sim.step(chunk)
         errors.append(abs(sim.packed.total_energy() - e0) / e0)
     return max(errors), max(errors[: len(errors) // 3]), sim.dt
 
@@ -213,7 +214,7 @@ def test_runaway_is_stopped_with_a_clear_error():
 def test_auto_dt_uses_the_excitation_and_the_contacts():
     law = combine(FRUIT, WOOD)
     assert auto_dt([(law, MASS)]) == pytest.approx(0.002 * law.cn / law.kn)
-    assert auto_dt([(law, MASS)], [1 / 12.0]) == pytest.approx(1 / 12.0 / 64)
+    assert auto_dt([(law, MASS)], [1 / 12.0]) == pytest.approx(1 / 12.0 / STEPS_PER_EXCITATION)
 
 
 def test_trace_wall_moves_like_the_sine_it_samples():
@@ -237,7 +238,7 @@ def test_trace_wall_moves_like_the_sine_it_samples():
 def test_non_finite_state_is_stopped():
     scene = _creep_scene()
     scene.velocities[0, 2] = np.nan
-    with pytest.raises(SimulationError, match="non-finite|moved more"):
+    with pytest.raises(SimulationError, match=r"non-finite|moved more"):
         Simulation(scene).run_until(1.0)
 
 

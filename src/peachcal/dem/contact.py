@@ -81,7 +81,7 @@ def combine(m1, m2):
 #: steps per period of an under-damped contact oscillation
 STEPS_PER_OSCILLATION = 200
 #: steps per period of a prescribed wall excitation
-STEPS_PER_EXCITATION = 64
+STEPS_PER_EXCITATION = 32
 #: largest dt as a share of the shortest retardation time of an over-damped contact;
 #: the creep error of the scheme is about 0.18 * dt / t_rel of F/K (docs/dem.md)
 RETARDATION_SHARE = 0.002

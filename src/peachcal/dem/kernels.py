@@ -229,8 +229,8 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
             slot_wall, state, shear, delta2, dflow, fprev, u_prev, energy, counters):
     """Advance the scene ``n_steps`` steps of ``dt`` [s] in place.
 
-    time : (1,) current time [s]; pos, vel, angvel : (n, 3); radius, mass, inertia :
-    (n,); free : (6 n + nw,) 1 for a free DOF, 0 for a blocked one (held at zero
+    time : (2,) current time and the last step [s]; pos, vel, angvel : (n, 3); radius,
+    mass, inertia : (n,); free : (6 n + nw,) 1 for a free DOF, 0 for a blocked one (held at zero
     velocity); ext_force : (n, 3) constant loads [N]; gravity : (3,) [m/s^2].
     Walls: w_point, w_normal (unit, into the domain) : (nw, 3); w_kind : (nw,) FIXED,
     SINE (w_amp (nw, 3) [m], w_freq [Hz], w_phase [rad]), TRACE (displacement table
@@ -284,6 +284,7 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
     zero_wall = np.zeros((n_slots, 3))
     trial_state = np.zeros(n_slots, dtype=np.int64)
     speculative = np.zeros(n_slots, dtype=np.bool_)
+    speed = np.zeros(n_s)
     accel_scale = math.sqrt(gravity[0] ** 2 + gravity[1] ** 2 + gravity[2] ** 2)
     for i in range(n_s):
         accel_scale = max(accel_scale, math.sqrt(ext_force[i, 0] ** 2 + ext_force[i, 1] ** 2
@@ -295,6 +296,10 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
     for _step in range(n_steps):
         t0 = time[0]
         t1 = t0 + dt
+        # velocities live at half steps (as in leapfrog): between the velocity of the
+        # last step and this one lie (dt_last + dt) / 2, which keeps a shorter step
+        # (landing on a record time) consistent with the ones around it
+        h_v = 0.5 * (time[1] + dt) if time[1] > 0.0 else dt
         # --- walls: position now, mean velocity over the step -----------------------
         wall_displacements(t0, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t, w_tab_v,
                            w_tab_n, w_s, wdisp0)
@@ -302,6 +307,8 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                            w_tab_n, w_s, wdisp1)
 
         # --- contacts: geometry and the explicit parts of their forces ---------------
+        for i in range(n_s):
+            speed[i] = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
         n_active = 0
         force_scale = 0.0
         for i in range(n_s):
@@ -316,10 +323,10 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
         for c in range(n_slots):
             a, b = slot_a[c], slot_b[c]
             if slot_wall[c]:
-                h = 0.0
+                height = 0.0
                 for d in range(3):
-                    h += (pos[a, d] - w_point[b, d] - wdisp0[b, d]) * w_normal[b, d]
-                dl = radius[a] - h
+                    height += (pos[a, d] - w_point[b, d] - wdisp0[b, d]) * w_normal[b, d]
+                dl = radius[a] - height
                 for d in range(3):
                     nrm[c, d] = w_normal[b, d]
                     vwall[c, d] = (wdisp1[b, d] - wdisp0[b, d]) / dt
@@ -329,6 +336,13 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 dist2 = 0.0
                 for d in range(3):
                     dist2 += (pos[a, d] - pos[b, d]) ** 2
+                # far apart and nothing to relax: skip cheaply
+                reach = radius[a] + radius[b] + 2.0 * dt * (speed[a] + speed[b]) \
+                    + 2.0 * dt * dt * accel_scale
+                if dist2 > reach * reach and state[c] == INACTIVE and delta2[c] == 0.0:
+                    delta[c] = radius[a] + radius[b] - math.sqrt(dist2)
+                    speculative[c] = False
+                    continue
                 dist = math.sqrt(dist2)
                 dl = radius[a] + radius[b] - dist
                 if dist > 0.0:
@@ -422,7 +436,7 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
             v_now = u[k]
             u[k] = (2.0 * v_now - u_prev[k]) * free[k]
             u_prev[k] = v_now
-        tol = SOLVE_RTOL * max(force_scale, 1e-30) * dt
+        tol = SOLVE_RTOL * max(force_scale, 1e-30) * h_v
         passes = 0
         while True:
             passes += 1
@@ -431,13 +445,13 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 diag[k] = mass_dof[k]
             for i in range(n_s):
                 for d in range(3):
-                    rhs[6 * i + d] += dt * (mass[i] * gravity[d] + ext_force[i, d])
+                    rhs[6 * i + d] += h_v * (mass[i] * gravity[d] + ext_force[i, d])
             for j in range(n_w):
                 if w_kind[j] == LOADED:
                     load = _table(w_tab_t, w_tab_v, w_tab_n, j, t1, 0)
                     g_n = (gravity[0] * w_normal[j, 0] + gravity[1] * w_normal[j, 1]
                            + gravity[2] * w_normal[j, 2])
-                    rhs[6 * n_s + j] += dt * (load + w_mass[j] * g_n)
+                    rhs[6 * n_s + j] += h_v * (load + w_mass[j] * g_n)
             for q in range(n_active):
                 c = active[q]
                 st = trial_state[c]
@@ -464,18 +478,18 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 a, b = slot_a[c], slot_b[c]
                 for d in range(3):
                     n2 = nrm[c, d] ** 2
-                    tr = dt * (b_eff[c] * n2 + cs_eff[c] * (1.0 - n2))
-                    rot = dt * cs_eff[c] * (1.0 - n2)
+                    tr = h_v * (b_eff[c] * n2 + cs_eff[c] * (1.0 - n2))
+                    rot = h_v * cs_eff[c] * (1.0 - n2)
                     diag[6 * a + d] += tr
                     diag[6 * a + 3 + d] += rot * la[c] ** 2
                     if not slot_wall[c]:
                         diag[6 * b + d] += tr
                         diag[6 * b + 3 + d] += rot * lb[c] ** 2
                 if slot_wall[c] and w_kind[b] == LOADED:
-                    diag[6 * n_s + b] += dt * b_eff[c]
-            _scatter(forces, dt, rhs, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
+                    diag[6 * n_s + b] += h_v * b_eff[c]
+            _scatter(forces, h_v, rhs, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
                      nrm, la, lb)
-            iterations = _solve(u, rhs, dt, n_s, mass_dof, free, diag, active, n_active,
+            iterations = _solve(u, rhs, h_v, n_s, mass_dof, free, diag, active, n_active,
                                 slot_a, slot_b, slot_wall, w_kind, nrm, la, lb, b_eff, cs_eff,
                                 zero_wall, tol, cg_r, cg_z, cg_p, cg_ap, wrel, forces)
             if iterations < 0:
@@ -608,5 +622,6 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
         if not (math.isfinite(kinetic) and math.isfinite(elastic)):
             return NONFINITE
         time[0] = t1
+        time[1] = dt
         counters[0] += 1
     return OK

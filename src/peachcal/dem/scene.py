@@ -117,11 +117,13 @@ class Scene:
     def auto_dt(self):
         """The automatic time step (dem.contact.auto_dt) of this scene [s]."""
         periods = [w.excitation_period for w in self.walls if w.excitation_period]
+        dt = auto_dt(self.contact_laws(), periods, gravity=float(np.linalg.norm(self.gravity)),
+                     radius=float(np.min(self.radii)))
+        # a sampled trace or load history: no coarser than its samples
         for w in self.walls:
             if w.kind in ("trace", "loaded") and len(w.times) > 1:
-                periods.append(64 * float(np.min(np.diff(w.times))))
-        return auto_dt(self.contact_laws(), periods, gravity=float(np.linalg.norm(self.gravity)),
-                       radius=float(np.min(self.radii)))
+                dt = min(dt, float(np.min(np.diff(w.times))))
+        return dt
 
     def stability_dt(self):
         """The largest stable dt [s] of the explicit springs (dem.contact.stability_dt)."""
@@ -202,7 +204,7 @@ class PackedScene:
         self.fprev = np.zeros(ns)
         self.u_prev = np.zeros(6 * n + nw)
         self.u_prev[: 6 * n] = np.column_stack([self.vel, self.angvel]).reshape(-1)
-        self.time = np.zeros(1)
+        self.time = np.zeros(2)  # time [s], last step [s]
         self.energy = np.zeros(4)
         self.counters = np.zeros(3, np.int64)
 
