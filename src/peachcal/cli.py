@@ -222,6 +222,142 @@ def calibrate_dem_cmd(params_file, out, as_json, plot, dt):
                    f"{'converged' if result.converged else 'NOT converged'}", err=True)
 
 
+def _snapshot_list(text):
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise InputError(f"--snapshots {text!r}: expected seconds separated by commas",
+                         key="--snapshots") from None
+    if not values or any(v <= 0 for v in values) or sorted(values) != values:
+        raise InputError(f"--snapshots {text!r}: positive, increasing times",
+                         key="--snapshots")
+    return values
+
+
+@main.command("simulate-box")
+@click.argument("params_file", metavar="PARAMS", required=False,
+                type=click.Path(path_type=Path))
+@click.option("--scene", "scene_file", type=click.Path(path_type=Path),
+              help="Scene YAML (default: the shipped data/scenes/pinto2018.yaml).")
+@click.option("--out", "run_dir", type=click.Path(path_type=Path),
+              help="Run folder to write (required unless --resume).")
+@click.option("--snapshots", help="Snapshot times [s] of vibration, e.g. 3600,5400,7200.")
+@click.option("--settle", type=float, help="Settling time before the vibration [s].")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of sampled diameters and per-fruit materials.")
+@click.option("--dt", type=float, default=None, help="DEM step [s] (default: automatic).")
+@click.option("--resume", "resume_dir", type=click.Path(path_type=Path),
+              help="Continue an interrupted run in this folder.")
+@click.option("--json", "as_json", is_flag=True, help="Print summary.json on stdout.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_guarded
+def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, dt, resume_dir,
+                     as_json, quiet):
+    """Run the box of fruit on the vibrating table; write the run folder."""
+    import json
+
+    from peachcal import export
+    from peachcal.demo import shipped_data_dir
+    from peachcal.simulate import load_scene, run_box
+
+    if resume_dir is not None:
+        run_dir = resume_dir
+        saved = Path(run_dir) / "run.json"
+        if not saved.exists():
+            raise InputError("no run.json: not a simulate-box run folder", file=run_dir)
+        inputs = json.loads(saved.read_text())
+        params, seed, dt = inputs["params"], inputs["seed"], inputs["dt"]
+        config = load_scene(inputs["scene_file"])
+        config.snapshots, config.settle = inputs["snapshots_s"], inputs["settle_s"]
+    else:
+        if params_file is None or run_dir is None:
+            raise InputError("give PARAMS and --out RUN_DIR (or --resume RUN_DIR)")
+        params = export.load_params(params_file)
+        scene_file = scene_file or shipped_data_dir() / "scenes" / "pinto2018.yaml"
+        config = load_scene(scene_file)
+        if snapshots:
+            config.snapshots = _snapshot_list(snapshots)
+        if settle is not None:
+            if settle < 0:
+                raise InputError(f"--settle must be >= 0, got {settle!r}", key="--settle")
+            config.settle = settle
+        if dt is not None and not dt > 0:
+            raise InputError(f"--dt must be positive, got {dt!r}", key="--dt")
+        if Path(run_dir).exists() and not Path(run_dir).is_dir():
+            raise InputError("--out names a file, expected a folder", file=run_dir)
+        Path(run_dir).mkdir(parents=True, exist_ok=True)
+        export.write_atomic(Path(run_dir) / "run.json", json.dumps({
+            "params": params, "scene_file": str(Path(scene_file).resolve()), "seed": seed,
+            "dt": dt, "snapshots_s": config.snapshots, "settle_s": config.settle,
+            "peachcal_version": __version__}, indent=1) + "\n")
+    show = not (quiet or as_json) and sys.stderr.isatty()
+    bar = None
+    if show:
+        from tqdm import tqdm
+
+        total = config.settle + config.duration
+        bar = tqdm(total=total, unit="sim-s", file=sys.stderr, dynamic_ncols=True,
+                   bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim-s [{elapsed}<{remaining},"
+                              " {rate_fmt}]")
+
+    def progress(t, total):
+        if bar is not None:
+            bar.update(t - bar.n)
+
+    try:
+        summary = run_box(params, config, run_dir, seed=seed, dt=dt,
+                          resume=resume_dir is not None, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    export.emit(summary, as_json=as_json, stream=sys.stdout)
+    if not as_json:
+        for snap, per in summary["snapshots"].items():
+            text = ", ".join(f"{pct} {v['min_mm']:.3f}-{v['max_mm']:.3f} mm"
+                             for pct, v in per.items())
+            click.echo(f"t = {snap} s: {text}", err=True)
+        click.echo(f"simulate-box: {summary['steps']} steps of {summary['dt_s']:.3g} s, "
+                   f"{summary['sim_time_s']:g} sim-s in {summary['wall_time_s']:.1f} s wall; "
+                   f"wrote {run_dir}", err=True)
+
+
+@main.command("validate")
+@click.argument("run_dir", metavar="RUN", type=click.Path(path_type=Path))
+@click.option("--measured", required=True, type=click.Path(path_type=Path),
+              help="Measured deformations: per fruit, or the paper's range summary.")
+@click.option("--out", type=click.Path(path_type=Path), help="YAML file for the metrics.")
+@click.option("--json", "as_json", is_flag=True, help="Print the document as JSON on stdout.")
+@click.option("--plot", type=click.Path(path_type=Path), help="Figure file (.png, .pdf, .svg).")
+@_guarded
+def validate_cmd(run_dir, measured, out, as_json, plot):
+    """Compare a box run with measured deformations (the paper's metrics)."""
+    from peachcal import export, plotting
+    from peachcal.validate import validate
+
+    out, plot = _check_output(out), _check_output(plot, figure=True, option="--plot")
+    doc, _ = validate(run_dir, measured)
+    payload = export.dump_yaml(doc) if out is not None else None
+    image = plotting.figure_bytes(plotting.validation_figure(doc), plot) if plot else None
+    if payload is not None:
+        export.write_atomic(out, payload)
+    if image is not None:
+        export.write_atomic(plot, image)
+    export.emit(doc, as_json=as_json, stream=sys.stdout)
+    if not as_json:
+        for pct, per in doc["metrics"].items():
+            for duration, m in per.items():
+                if doc["kind"] == "per-fruit":
+                    text = (f"R2 {m['r2']:.3f}, RMSE {m['rmse_mm']:.3f} mm, within 0.2 mm "
+                            f"{m['share_within_0.2mm']:.0%}, under {m['share_under_0.2mm']:.0%}"
+                            f", over {m['share_over_0.2mm']:.0%}")
+                else:
+                    text = (f"simulated {m['sim_min_mm']:.2f}-{m['sim_max_mm']:.2f} mm, "
+                            f"measured {m['exp_min_mm']:.2f}-{m['exp_max_mm']:.2f} mm, "
+                            f"{'inside' if m['inside_measured_range'] else 'NOT inside'}, "
+                            f"covers {m['measured_range_covered']:.0%} of the measured range")
+                click.echo(f"{pct} {duration} s: {text}", err=True)
+
+
 @main.command("demo")
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), default="peachcal-demo",
               show_default=True, help="Folder for params.yaml, figures and report.md.")

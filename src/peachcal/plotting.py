@@ -106,3 +106,99 @@ def calibration_figure(result):
     bottom.grid(alpha=0.3)
     fig.align_ylabels()
     return fig
+
+
+def box_map_figure(final, config):
+    """Deformation per fruit position, one panel per contact point (the paper's
+    Figures 13 and 14): PCT1 and PCT2 of the lower layer, PCT3 of the upper."""
+    import numpy as np
+
+    fig = _figure(figsize=(10, 4.2))
+    axes = fig.subplots(1, 3)
+    values = final.deformation_mm.to_numpy()
+    vmin, vmax = float(values.min()), float(values.max())
+    for ax, pct in zip(axes, ("PCT1", "PCT2", "PCT3"), strict=True):
+        part = final[final.pct == pct]
+        grid = np.full((config.rows, config.columns), np.nan)
+        for _, r in part.iterrows():
+            grid[int(r.row) - 1, int(r.col) - 1] = r.deformation_mm
+        image = ax.imshow(grid, cmap="viridis", vmin=vmin, vmax=vmax, origin="upper")
+        for (i, j), v in np.ndenumerate(grid):
+            if np.isfinite(v):
+                position = i * config.columns + j + 1
+                ax.text(j, i, f"{position}\n{v:.3f}", ha="center", va="center", fontsize=7,
+                        color="w" if v < (vmin + vmax) / 2 else "k")
+        layer = "lower" if pct != "PCT3" else "upper"
+        ax.set_title(f"{pct} ({layer} layer)", fontsize=9)
+        ax.set_xticks(range(config.columns), [str(c + 1) for c in range(config.columns)])
+        ax.set_yticks(range(config.rows), [str(r + 1) for r in range(config.rows)])
+    fig.colorbar(image, ax=list(axes), label="deformation [mm]", shrink=0.85)
+    fig.suptitle(f"deformation at t = {final.snapshot_s.iloc[0]:g} s of vibration "
+                 "(position number and value)", fontsize=10)
+    return fig
+
+
+def box_ranges_figure(frame, paper_ranges=None):
+    """Simulated deformations per contact point and snapshot, next to the paper's
+    measured (and YADE-simulated) ranges when given (a DataFrame of data/box)."""
+    fig = _figure(figsize=(10, 4))
+    axes = fig.subplots(1, 3, sharey=True)
+    snaps = sorted(frame.snapshot_s.unique())
+    for ax, pct in zip(axes, ("PCT1", "PCT2", "PCT3"), strict=True):
+        for k, snap in enumerate(snaps):
+            v = frame[(frame.pct == pct) & (frame.snapshot_s == snap)].deformation_mm
+            ax.plot([k] * len(v), v, "o", ms=4, alpha=0.7,
+                    label="peachcal" if k == 0 else None)
+            if paper_ranges is not None:
+                row = paper_ranges[(paper_ranges.pct == pct)
+                                   & (paper_ranges.duration_s == snap)]
+                if len(row):
+                    r = row.iloc[0]
+                    ax.plot([k - 0.25] * 2, [r.exp_min_mm, r.exp_max_mm], "k-", lw=3,
+                            alpha=0.5, label="measured range" if k == 0 else None)
+                    ax.plot([k + 0.25] * 2, [r.sim_min_mm, r.sim_max_mm], "r-", lw=3,
+                            alpha=0.5, label="paper's YADE range" if k == 0 else None)
+        ax.set_xticks(range(len(snaps)), [f"{s:g} s" for s in snaps])
+        ax.set_title(pct)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("deformation [mm]")
+    axes[0].legend(fontsize=7)
+    return fig
+
+
+def validation_figure(doc):
+    """Measured and simulated deformation of each event, events sorted by the measured
+    value, per contact point and duration (the paper's Figures 4-12)."""
+    metrics = doc["metrics"]
+    pcts = [p for p in ("PCT1", "PCT2", "PCT3") if p in metrics]
+    durations = sorted({float(d) for per in metrics.values() for d in per})
+    fig = _figure(figsize=(3.4 * len(durations), 2.8 * len(pcts)))
+    axes = fig.subplots(len(pcts), len(durations), squeeze=False, sharey=True)
+    for i, pct in enumerate(pcts):
+        for j, duration in enumerate(durations):
+            ax = axes[i][j]
+            m = metrics[pct].get(f"{duration:g}")
+            if m is None:
+                ax.set_axis_off()
+                continue
+            if "events" in m:
+                x = range(1, m["n"] + 1)
+                ax.plot(x, m["events"]["measured_mm"], "ko-", ms=3, label="measured")
+                ax.plot(x, m["events"]["simulated_mm"], "s--", ms=3, label="simulated")
+                ax.set_xlabel("event (sorted by measured value)", fontsize=7)
+                ax.set_title(f"{pct}, {duration:g} s: within 0.2 mm "
+                             f"{m['share_within_0.2mm']:.0%}", fontsize=8)
+            else:
+                ax.plot([0, 0], [m["exp_min_mm"], m["exp_max_mm"]], "k-", lw=4, alpha=0.5,
+                        label="measured range")
+                ax.plot([1, 1], [m["sim_min_mm"], m["sim_max_mm"]], "-", lw=4,
+                        label="simulated range")
+                ax.set_xlim(-1, 2)
+                ax.set_xticks([])
+                ax.set_title(f"{pct}, {duration:g} s: overlap {m['range_overlap']:.0%}",
+                             fontsize=8)
+            ax.grid(alpha=0.3)
+            if j == 0:
+                ax.set_ylabel("deformation [mm]", fontsize=8)
+    axes[0][0].legend(fontsize=7)
+    return fig

@@ -82,8 +82,14 @@ def wall_displacements(t, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t, w_t
             for d in range(3):
                 out[j, d] = w_amp[j, d] * g
         elif kind == TRACE:
+            # a trace repeats: a short recording drives a long run
+            n = w_tab_n[j]
+            tt = t
+            if n > 1:
+                span = w_tab_t[j, n - 1] - w_tab_t[j, 0]
+                tt = w_tab_t[j, 0] + (t - w_tab_t[j, 0]) % span
             for d in range(3):
-                out[j, d] = _table(w_tab_t, w_tab_v, w_tab_n, j, t, d)
+                out[j, d] = _table(w_tab_t, w_tab_v, w_tab_n, j, tt, d)
         elif kind == LOADED:
             for d in range(3):
                 out[j, d] = w_s[j] * w_normal[j, d]

@@ -77,14 +77,17 @@ class Simulation:
                 f"t = {self.time:.6g} s (dt = {self.dt:.3g} s): the integration is going "
                 "wrong; lower dt")
 
-    def run_until(self, t_end, chunk_steps=2000):
+    def run_until(self, t_end, chunk_steps=2000, progress=None):
         """Advance to exactly ``t_end`` [s]: whole steps, then one shorter step to land
-        on it (the scheme is stable for any step, so this costs no accuracy)."""
+        on it (the scheme is stable for any step, so this costs no accuracy).
+        ``progress(time)`` is called after each chunk."""
         n = math.floor((t_end - self.time) / self.dt + 1e-9)
         while n > 0:
             k = min(n, chunk_steps)
             self.step(k)
             n -= k
+            if progress is not None:
+                progress(self.time)
         rest = t_end - self.time
         if rest > 1e-9 * self.dt:
             self.step(1, dt=rest)

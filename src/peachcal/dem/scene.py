@@ -26,7 +26,8 @@ class Wall:
     domain, of material index ``material``.
 
     kind "sine": displacement amplitude * (sin(2 pi f t + phase) - sin(phase)).
-    kind "trace": displacement [m] (k, 3) interpolated at ``times`` [s].
+    kind "trace": displacement [m] (k, 3) interpolated at ``times`` [s], repeated with
+    the period of its span (make its two ends equal).
     kind "loaded": a platen of ``mass`` [kg] moving along its normal, pushed into
     the domain by ``load`` [N] interpolated at ``times`` [s].
     """
