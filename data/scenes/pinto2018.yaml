@@ -28,9 +28,11 @@ run:
 
 assumptions:
   box_inner_size: >-
-    not given; the box fits the layout exactly (columns x rows fruits of the mean
-    diameter), so that fruits touch their neighbours and the walls: a stack of
-    two spheres is only stable laterally when confined
+    not given; the box fits the layout: columns x rows cells as wide as the largest
+    fruit plus 0.1 % clearance, each fruit centred in its cell, so that a fruit
+    touches the ones above and below it but not its neighbours or the side walls
+    (a column confined this closely stays aligned; touching neighbours would carry
+    no load and only make the contact problem indeterminate)
   arrangement: >-
     Figure 1 read as columns: each upper fruit sits on the lower fruit below it
     (PCT2 and PCT3 are the two sides of that contact, PCT1 the lower fruit on the

@@ -31,6 +31,8 @@ __all__ = ["BoxConfig", "build_box", "load_scene", "run_box"]
 
 G = 9.80665
 PCTS = ("PCT1", "PCT2", "PCT3")
+#: clearance around each fruit in its cell, as a share of the largest diameter
+CLEARANCE = 1e-3
 
 
 @dataclass
@@ -253,12 +255,15 @@ def build_box(config, params, seed=0, vibrating=True):
     row = (position - 1) // nx + 1
     col = (position - 1) % nx + 1
     below = np.where(layer > 1, np.arange(n) - nx * ny, -1)
-    # columns stacked: each fruit sits on the one below; pitch = the mean diameter
+    # columns stacked: each fruit sits on the one below, centred in its cell; the
+    # cells are as wide as the largest fruit plus a small clearance, so that fruits
+    # touch the ones above and below but not their neighbours (scene assumptions)
+    pitch = float(np.max(diameters)) * (1.0 + CLEARANCE)
     z = np.zeros(n)
     for i in range(n):
         r = diameters[i] / 2
         z[i] = r if below[i] < 0 else z[below[i]] + diameters[below[i]] / 2 + r
-    positions = np.column_stack([(col - 0.5) * d_mean, (row - 0.5) * d_mean, z])
+    positions = np.column_stack([(col - 0.5) * pitch, (row - 0.5) * pitch, z])
     wood = Material(kn=config.wall_kn, cn=config.wall_cn, mu=config.wall_mu,
                     density=config.wall_density)
     fruits = [Material(density=density, **{**inputs, "kn": inputs["kn"] * fk[i],
@@ -271,7 +276,7 @@ def build_box(config, params, seed=0, vibrating=True):
         t, x = read_acceleration_trace(config.trace_csv)
         values = np.column_stack([np.zeros_like(x), np.zeros_like(x), x])
         motion = {"kind": "trace", "times": t, "values": values}
-    size = (nx * d_mean, ny * d_mean)
+    size = (nx * pitch, ny * pitch)
     walls = [Wall((0, 0, 0), (0, 0, 1), 0, **motion),
              Wall((0, 0, 0), (1, 0, 0), 0, **motion),
              Wall((size[0], 0, 0), (-1, 0, 0), 0, **motion),

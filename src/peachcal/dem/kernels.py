@@ -40,6 +40,9 @@ KN, CN, KS, CS, MU, K_INST, KN2, CN2, C_FLOW = range(9)
 SOLVE_RTOL = 1e-10
 MAX_CG_ITERATIONS = 400
 MAX_STATE_PASSES = 6
+MAX_STATE_CHANGES = 2
+#: share of the force scale below which a contact's force counts as nil
+CLIP_BAND = 1e-6
 #: largest overlap and largest move in one step, as shares of the radius
 MAX_OVERLAP_SHARE = 0.5
 MAX_MOVE_SHARE = 0.2
@@ -290,6 +293,7 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
     zero_wall = np.zeros((n_slots, 3))
     trial_state = np.zeros(n_slots, dtype=np.int64)
     speculative = np.zeros(n_slots, dtype=np.bool_)
+    flips = np.zeros(n_slots, dtype=np.int64)
     speed = np.zeros(n_s)
     accel_scale = math.sqrt(gravity[0] ** 2 + gravity[1] ** 2 + gravity[2] ** 2)
     for i in range(n_s):
@@ -388,7 +392,9 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 # (d+ = d + dt d' > 0); a force < 0 clips it, as for any contact
                 b_full[c] = laws[slot_law[c], CN]
                 a_expl[c] = laws[slot_law[c], CN] * dl / dt
-                trial_state[c] = STICK
+                # it starts out of the solve; it joins when the solution would close
+                # the gap (force c (d + dt d')/dt > 0)
+                trial_state[c] = CLIPPED
                 for d in range(3):
                     f_tan[c, d] = 0.0
                 continue
@@ -444,6 +450,8 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
             u_prev[k] = v_now
         tol = SOLVE_RTOL * max(force_scale, 1e-30) * h_v
         passes = 0
+        for q in range(n_active):
+            flips[active[q]] = 0
         while True:
             passes += 1
             for k in range(n_dof):
@@ -509,7 +517,11 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 c = active[q]
                 wn = wrel[c, 0] * nrm[c, 0] + wrel[c, 1] * nrm[c, 1] + wrel[c, 2] * nrm[c, 2]
                 fn = a_expl[c] - b_full[c] * wn
-                if fn < 0.0:
+                # a dead band around zero keeps the state of a contact whose force is
+                # nil either way (touching neighbours): flipping those costs passes and
+                # changes nothing beyond CLIP_BAND of the force scale
+                band = CLIP_BAND * force_scale
+                if fn < (-band if trial_state[c] != CLIPPED else band):
                     new_state = CLIPPED
                 elif speculative[c]:
                     new_state = STICK
@@ -527,8 +539,13 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                             f_tan[c, d] = tmp2[d] * (limit / trial) if trial > 0.0 else 0.0
                     else:
                         new_state = STICK
-                if new_state != trial_state[c]:
+                # a contact may change its state twice per step at most: the contact
+                # problem is a complementarity problem, and a free active-set
+                # iteration can cycle between two states; a change refused here is
+                # made on the next step
+                if new_state != trial_state[c] and flips[c] < MAX_STATE_CHANGES:
                     changed = True
+                    flips[c] += 1
                     trial_state[c] = new_state
             if not changed or passes >= MAX_STATE_PASSES:
                 break
@@ -562,7 +579,7 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
             st = trial_state[c]
             w = wrel[c]
             wn = w[0] * nrm[c, 0] + w[1] * nrm[c, 1] + w[2] * nrm[c, 2]
-            fn = 0.0 if st == CLIPPED else a_expl[c] - b_full[c] * wn
+            fn = 0.0 if st == CLIPPED else max(a_expl[c] - b_full[c] * wn, 0.0)
             if speculative[c]:
                 # closed within the step: a contact from the next step on
                 fprev[c] = fn
