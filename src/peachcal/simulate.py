@@ -453,8 +453,19 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
         write_atomic(run_dir / "deformation_map.png", plotting.figure_bytes(
             plotting.box_map_figure(final, config), "x.png"))
         write_atomic(run_dir / "deformation_ranges.png", plotting.figure_bytes(
-            plotting.box_ranges_figure(frame), "x.png"))
+            plotting.box_ranges_figure(frame, _paper_ranges()), "x.png"))
     return summary
+
+
+def _paper_ranges():
+    """The paper's measured and simulated ranges (data/box), or None if not shipped."""
+    from peachcal.demo import shipped_data_dir
+    from peachcal.validate import read_measured
+
+    try:
+        return read_measured(shipped_data_dir() / "box" / "pinto2018_ranges.csv")[1]
+    except (InputError, OSError):
+        return None
 
 
 def _has_flow(params):

@@ -337,6 +337,16 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                 for d in range(3):
                     height += (pos[a, d] - w_point[b, d] - wdisp0[b, d]) * w_normal[b, d]
                 dl = radius[a] - height
+                # far from the wall and nothing to relax: skip cheaply
+                wall_speed = 0.0
+                for d in range(3):
+                    wall_speed += (wdisp1[b, d] - wdisp0[b, d]) ** 2
+                reach = 2.0 * dt * speed[a] + 2.0 * math.sqrt(wall_speed) \
+                    + 2.0 * dt * dt * accel_scale
+                if -dl > reach and state[c] == INACTIVE and delta2[c] == 0.0:
+                    delta[c] = dl
+                    speculative[c] = False
+                    continue
                 for d in range(3):
                     nrm[c, d] = w_normal[b, d]
                     vwall[c, d] = (wdisp1[b, d] - wdisp0[b, d]) / dt

@@ -1,0 +1,115 @@
+"""The paper's box, 7200 s of 12 Hz vibration: peachcal's wall time, and YADE's.
+
+    python benchmarks/bench_box.py [--quick]
+
+Pipeline on the shipped data (fit-creep on all specimens, fit-friction,
+calibrate-dem), then simulate-box on data/scenes/pinto2018.yaml: prints the wall
+time (target <= 60 s on one core), steps, dt and simulated seconds per wall
+second. Against YADE 2023.02a, same scene from the same settled state, measured in
+this run on one thread: its throughput at the paper's dt (8e-6 s), at a stable dt
+(2e-6 s) and at a converged one (1e-6 s), the ratios (target >= 100x against the
+paper's dt), and the per-fruit overlap agreement with YADE over a common window
+(default 10 s; target within 2 %). --quick shortens the vibration to 600 s and
+the windows.
+Printed, never asserted.
+"""
+
+import argparse
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from peachcal import export
+from peachcal.calibrate import calibrate_dem
+from peachcal.dem.run import Simulation
+from peachcal.dem.yade import run_yade, yade_executable
+from peachcal.demo import shipped_data_dir
+from peachcal.fit import fit_creep, fit_friction
+from peachcal.load import read_creep_csv, read_friction_csv
+from peachcal.simulate import build_box, load_scene, run_box
+
+PAPER_DT = 8e-6
+
+
+def shipped_params():
+    data = shipped_data_dir()
+    tests = [read_creep_csv(p) for p in sorted((data / "creep").glob("*.csv"))]
+    params = {"creep": export.creep_document([fit_creep(t, "kv") for t in tests]),
+              "friction": export.friction_document(
+                  fit_friction([read_friction_csv(data / "friction" / "shear_box.csv")])),
+              "fruit": export.fruit_section(tests)}
+    params.update(export.dem_sections(calibrate_dem(params), params))
+    return params
+
+
+def overlaps(packed, n_lower):
+    bottom = [packed.overlap(i, 0, wall=True) for i in range(n_lower)]
+    pairs = [packed.overlap(i, i + n_lower) for i in range(n_lower)]
+    return np.array(bottom + pairs)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    params = shipped_params()
+    config = load_scene(shipped_data_dir() / "scenes" / "pinto2018.yaml")
+    if args.quick:
+        config.snapshots = [600.0]
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = run_box(params, config, Path(tmp) / "run", figures=False)
+    vib = config.duration
+    vib_steps = round(vib / summary["dt_s"])
+    rate = summary["sim_time_s"] / summary["wall_time_s"]
+    print(f"peachcal: {summary['sim_time_s']:g} sim-s ({config.settle:g} s settling + {vib:g} s "
+          f"vibration) in {summary['wall_time_s']:.1f} s wall (target <= 60 s), "
+          f"{summary['steps']} steps, dt {summary['dt_s']:.3g} s (vibration ~{vib_steps} steps), "
+          f"{rate:.0f} sim-s/s, {summary['steps'] / summary['wall_time_s']:.3g} steps/s")
+    final = summary["snapshots"][f"{vib:g}"]
+    print("          deformations at the end: " + ", ".join(
+        f"{pct} {v['min_mm']:.3f}-{v['max_mm']:.3f} mm" for pct, v in final.items()))
+    if yade_executable() is None:
+        print("yade not installed: no peer figures")
+        return
+
+    # the same settled state for both engines, then a common window of vibration
+    settle_scene, table = build_box(config, params, vibrating=False)
+    settle = Simulation(settle_scene)
+    settle.run_until(config.settle)
+    scene, _ = build_box(config, params, vibrating=True)
+    scene.positions = settle.packed.pos.copy()
+    n_lower = int(np.sum(table.layer == 1))
+    window = 2.0 if args.quick else 10.0
+    ours = Simulation(scene)
+    start = time.perf_counter()
+    ours.run_until(window)
+    ours_rate = window / (time.perf_counter() - start)
+    mine = overlaps(ours.packed, n_lower)
+    # 2e-6 s is stable for the stacked pair (explicit limit 2 m_eff/C = 2.9e-6 s) but
+    # drifts; 1e-6 s is YADE converged (it agrees with 5e-7 s to 1e-9)
+    for dt, label in ((PAPER_DT, "paper's dt"), (2e-6, "stable dt"), (1e-6, "converged dt")):
+        span = min(window, 2.0) if dt == PAPER_DT else window
+        records, info = run_yade(scene, dt, [span], timeout=3600)
+        theirs = np.array([records[0].get((i, 0, True), np.nan) for i in range(n_lower)]
+                          + [records[0].get((i, i + n_lower, False), np.nan)
+                             for i in range(n_lower)])
+        yade_rate = span / info["wall_seconds"]
+        lost = int(np.sum(~np.isfinite(theirs)))
+        text = f"{lost} of {2 * n_lower} load-bearing contacts lost"
+        if span == window and not lost:
+            agreement = np.max(np.abs(mine - theirs) / np.abs(theirs))
+            text = f"largest per-contact overlap difference to peachcal after {window:g} s: " \
+                   f"{agreement:.2%}"
+        print(f"YADE at the {label} ({dt:g} s): {info['steps'] / info['wall_seconds']:.3g} "
+              f"steps/s, {yade_rate:.3g} sim-s/s; {text}")
+        print(f"          ratio peachcal / YADE ({label}): {rate / yade_rate:,.0f}x over the "
+              f"whole run, {ours_rate / yade_rate:,.0f}x over the window; 7200 s would take "
+              f"YADE {7200 / yade_rate / 3600:.1f} h")
+
+
+if __name__ == "__main__":
+    main()
