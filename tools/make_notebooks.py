@@ -158,6 +158,80 @@ print(export.dump_yaml({"dem": shown}))"""),
 ]
 
 
+BOX_VIBRATION = [
+    ("md", """# 03 — The box of peaches on the vibrating table, and validation
+
+The paper's main experiment: 24 peaches in two layers of 12 in a wooden box on a
+table vibrating at 12 Hz and 1 mm, deformations at three contact points (PCT1:
+lower fruit on the bottom; PCT2: upper side of a lower fruit; PCT3: lower side of
+an upper fruit). The scene file `data/scenes/pinto2018.yaml` lists every value the
+paper does not give as an assumption. The lab data behind params.yaml are the
+shipped **synthetic** files.
+
+To keep the notebook quick in CI, the run here vibrates for 3600 s (one snapshot)
+instead of 7200 s; `peachcal simulate-box` runs the full 7200 s in about a minute."""),
+    ("code", """import tempfile
+import warnings
+from pathlib import Path
+
+import pandas as pd
+
+from peachcal import export, plotting
+from peachcal.calibrate import calibrate_dem
+from peachcal.demo import shipped_data_dir
+from peachcal.fit import fit_creep, fit_friction
+from peachcal.load import read_creep_csv, read_friction_csv
+from peachcal.simulate import load_scene, run_box
+from peachcal.validate import validate
+
+warnings.simplefilter("ignore")
+data = shipped_data_dir()
+tests = [read_creep_csv(p) for p in sorted((data / "creep").glob("*.csv"))]
+params = {"creep": export.creep_document([fit_creep(t, "kv") for t in tests]),
+          "friction": export.friction_document(
+              fit_friction([read_friction_csv(data / "friction" / "shear_box.csv")])),
+          "fruit": export.fruit_section(tests)}
+params.update(export.dem_sections(calibrate_dem(params), params))
+config = load_scene(data / "scenes" / "pinto2018.yaml")
+pd.Series(config.assumptions)"""),
+    ("md", """## One material for all fruits (the paper's setup)
+
+Every fruit gets the calibrated contact of the population mean; the deformations
+are then the same at every position, and they equal the static load over the
+contact stiffness: a Kelvin–Voigt contact saturates within a few retardation times
+(37 s) and the 12 Hz load is filtered out."""),
+    ("code", """runs = Path(tempfile.mkdtemp())
+config.snapshots = [3600.0]
+single = run_box(params, config, runs / "single")
+pd.DataFrame(single["snapshots"]["3600"]).T"""),
+    ("md", """## Per-fruit material and sampled diameters
+
+The measured spread across the 12 positions (0.29–1.16 mm at PCT1 after 60 min)
+is biological: each fruit draws its stiffness and damping from the creep
+population (log-normal, with its k–b correlation) and its diameter from the
+paper's 59.11 mm, CV 3 % (seeded)."""),
+    ("code", """config.diameters, config.material = "sampled", "per-fruit"
+spread = run_box(params, config, runs / "per-fruit", seed=2018)
+print(f"{spread['steps']} steps of {spread['dt_s']:.3g} s, {spread['sim_time_s']:g} sim-s "
+      f"in {spread['wall_time_s']:.1f} s wall")
+pd.DataFrame(spread["snapshots"]["3600"]).T"""),
+    ("code", """frame = pd.read_csv(runs / "per-fruit" / "deformations.csv")
+plotting.box_map_figure(frame, config)"""),
+    ("md", """## Validation against the paper's measured ranges
+
+The paper publishes only the range of the 12 positions per PCT and duration.
+The measured deformations were taken 24 h after the test: they are what
+*remained*. A Kelvin–Voigt contact recovers fully when unloaded (`permanent_mm`
+is zero) and gives the same deformation at every duration, while the measured
+maxima grow with duration: that structured residual is where the loop must be
+closed (the next stage)."""),
+    ("code", """doc, ranges = validate(runs / "per-fruit", data / "box" / "pinto2018_ranges.csv")
+pd.DataFrame({pct: {k: v for k, v in per["3600"].items()}
+              for pct, per in doc["metrics"].items()}).T"""),
+    ("code", "plotting.box_ranges_figure(frame, ranges)"),
+]
+
+
 def build(cells):
     nb = nbf.v4.new_notebook()
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
@@ -170,6 +244,7 @@ def build(cells):
 if __name__ == "__main__":
     ROOT.mkdir(exist_ok=True)
     for name, cells in (("01_lab_fits.ipynb", LAB_FITS),
-                        ("02_dem_calibration.ipynb", DEM_CALIBRATION)):
+                        ("02_dem_calibration.ipynb", DEM_CALIBRATION),
+                        ("03_box_vibration.ipynb", BOX_VIBRATION)):
         nbf.write(build(cells), ROOT / name)
         print(f"wrote {ROOT / name}")
