@@ -29,7 +29,7 @@ run:
 assumptions:
   box_inner_size: >-
     not given; the box fits the layout: columns x rows cells as wide as the largest
-    fruit plus 0.1 % clearance, each fruit centred in its cell, so that a fruit
+    fruit plus 0.5 % clearance, each fruit centred in its cell, so that a fruit
     touches the ones above and below it but not its neighbours or the side walls
     (a column confined this closely stays aligned; touching neighbours would carry
     no load and only make the contact problem indeterminate)

@@ -32,7 +32,7 @@ __all__ = ["BoxConfig", "build_box", "load_scene", "run_box"]
 G = 9.80665
 PCTS = ("PCT1", "PCT2", "PCT3")
 #: clearance around each fruit in its cell, as a share of the largest diameter
-CLEARANCE = 1e-3
+CLEARANCE = 5e-3
 
 
 @dataclass

@@ -295,6 +295,8 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
     speculative = np.zeros(n_slots, dtype=np.bool_)
     flips = np.zeros(n_slots, dtype=np.int64)
     speed = np.zeros(n_s)
+    wvel = np.zeros((n_w, 3))
+    wspeed = np.zeros(n_w)
     accel_scale = math.sqrt(gravity[0] ** 2 + gravity[1] ** 2 + gravity[2] ** 2)
     for i in range(n_s):
         accel_scale = max(accel_scale, math.sqrt(ext_force[i, 0] ** 2 + ext_force[i, 1] ** 2
@@ -303,7 +305,8 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
     wdisp1 = np.zeros((n_w, 3))
     tmp2 = np.zeros(3)
 
-    for _step in range(n_steps):
+    for step in range(n_steps):
+        last = step == n_steps - 1
         t0 = time[0]
         t1 = t0 + dt
         # velocities live at half steps (as in leapfrog): between the velocity of the
@@ -319,6 +322,10 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
         # --- contacts: geometry and the explicit parts of their forces ---------------
         for i in range(n_s):
             speed[i] = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+        for j in range(n_w):
+            for d in range(3):
+                wvel[j, d] = (wdisp1[j, d] - wdisp0[j, d]) / dt
+            wspeed[j] = math.sqrt(wvel[j, 0] ** 2 + wvel[j, 1] ** 2 + wvel[j, 2] ** 2)
         n_active = 0
         force_scale = 0.0
         for i in range(n_s):
@@ -338,18 +345,14 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                     height += (pos[a, d] - w_point[b, d] - wdisp0[b, d]) * w_normal[b, d]
                 dl = radius[a] - height
                 # far from the wall and nothing to relax: skip cheaply
-                wall_speed = 0.0
-                for d in range(3):
-                    wall_speed += (wdisp1[b, d] - wdisp0[b, d]) ** 2
-                reach = 2.0 * dt * speed[a] + 2.0 * math.sqrt(wall_speed) \
-                    + 2.0 * dt * dt * accel_scale
+                reach = 2.0 * dt * (speed[a] + wspeed[b]) + 2.0 * dt * dt * accel_scale
                 if -dl > reach and state[c] == INACTIVE and delta2[c] == 0.0:
                     delta[c] = dl
                     speculative[c] = False
                     continue
                 for d in range(3):
                     nrm[c, d] = w_normal[b, d]
-                    vwall[c, d] = (wdisp1[b, d] - wdisp0[b, d]) / dt
+                    vwall[c, d] = wvel[b, d]
                 la[c] = radius[a] - 0.5 * dl
                 lb[c] = 0.0
             else:
@@ -626,6 +629,8 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                     if st == STICK:
                         tot -= laws[slot_law[c], CS] * (w[d] - wn * nrm[c, d])
                     work += dt * tot * vwall[c, d]
+            if not last:
+                continue
             d_inst = fn / laws[li, K_INST] if laws[li, K_INST] > 0.0 else 0.0
             d1 = delta[c] + dt * (-wn) - d_inst - delta2[c] - dflow[c]
             elastic += 0.5 * laws[slot_law[c], KN] * d1 * d1
@@ -636,6 +641,13 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
             if laws[slot_law[c], KS] > 0.0:
                 elastic += 0.5 * (shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2) \
                     / laws[slot_law[c], KS]
+        energy[3] += work
+        time[0] = t1
+        time[1] = dt
+        counters[0] += 1
+        if not last:
+            continue
+        # the energies are read between calls: computed on the last step only
         kinetic = 0.0
         potential = 0.0
         for i in range(n_s):
@@ -651,10 +663,6 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
         energy[0] = kinetic
         energy[1] = elastic
         energy[2] = potential
-        energy[3] += work
         if not (math.isfinite(kinetic) and math.isfinite(elastic)):
             return NONFINITE
-        time[0] = t1
-        time[1] = dt
-        counters[0] += 1
     return OK
