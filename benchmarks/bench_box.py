@@ -103,7 +103,7 @@ def main():
         if span == window and not lost:
             agreement = np.max(np.abs(mine - theirs) / np.abs(theirs))
             text = f"largest per-contact overlap difference to peachcal after {window:g} s: " \
-                   f"{agreement:.2%}"
+                   f"{agreement:.2e}"
         print(f"YADE at the {label} ({dt:g} s): {info['steps'] / info['wall_seconds']:.3g} "
               f"steps/s, {yade_rate:.3g} sim-s/s; {text}")
         print(f"          ratio peachcal / YADE ({label}): {rate / yade_rate:,.0f}x over the "
