@@ -105,8 +105,8 @@ def test_demo_writes_its_folder(tmp_path):
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
-    assert names == ["creep_fit.png", "dem_calibration.png", "friction_fit.png", "params.yaml",
-                     "report.md"]
+    assert names == ["box_run", "creep_fit.png", "dem_calibration.png", "friction_fit.png",
+                     "params.yaml", "report.md", "validation.png", "validation.yaml"]
     assert summary["calibration"]["converged"]
     assert sorted(summary["creep"]["structured_specimens"]) == ["S03", "S05", "S07"]
     report = (tmp_path / "demo" / "report.md").read_text()

@@ -1,10 +1,11 @@
 """``peachcal demo``: the pipeline as far as it exists, on the shipped data, into one
 folder with params.yaml, figures and report.md.
 
-Today that is the lab stage and the DEM calibration: every shipped creep specimen
-fitted with the paper's KV model, the shear-box friction fit, the DEM creep test
-calibrated against the population fit, one params.yaml, and a report that says
-which fits leave a structured residual (the later diagnosis explains those).
+Today that is: every shipped creep specimen fitted with the paper's KV model, the
+shear-box friction fit, the DEM creep test calibrated against the population fit,
+one params.yaml, the 7200 s box run and its validation against the paper's
+ranges, and a report that says which fits leave a structured residual (the later
+diagnosis explains those).
 """
 
 from importlib import resources
@@ -15,6 +16,8 @@ from peachcal.calibrate import calibrate_dem
 from peachcal.errors import InputError
 from peachcal.fit import fit_creep, fit_friction
 from peachcal.load import read_creep_csv, read_friction_csv
+from peachcal.simulate import load_scene, run_box
+from peachcal.validate import validate
 
 __all__ = ["run_demo", "shipped_data_dir"]
 
@@ -60,6 +63,16 @@ def run_demo(out_dir, data_dir=None):
         "report.md": report(creep_doc, friction_doc, params["calibration"], params["dem"], data),
     }
     out_dir.mkdir(parents=True, exist_ok=True)
+    # the box: the paper's scene with per-fruit materials and sampled diameters (the
+    # measured spread is biological), 7200 s, then validation against the ranges
+    config = load_scene(data / "scenes" / "pinto2018.yaml")
+    config.diameters, config.material = "sampled", "per-fruit"
+    box = run_box(params, config, out_dir / "box_run", seed=2018)
+    validation, _ranges = validate(out_dir / "box_run", data / "box" / "pinto2018_ranges.csv")
+    files["validation.png"] = plotting.figure_bytes(plotting.validation_figure(validation),
+                                                    "validation.png")
+    files["validation.yaml"] = export.dump_yaml(validation)
+    files["report.md"] += box_report(box, validation)
     # a fresh document each run: the demo never merges into an older one
     files = {"params.yaml": export.dump_yaml(export.merge_params(None, params)), **files}
     for name, payload in files.items():
@@ -70,7 +83,43 @@ def run_demo(out_dir, data_dir=None):
                       "structured_specimens": creep_doc["diagnosis"]["structured_specimens"]},
             "friction": {"mu": friction_doc["parameters"]["mu"]},
             "calibration": {k: params["calibration"][k] for k in
-                            ("iterations", "rmse_rel_initial", "rmse_rel", "converged")}}
+                            ("iterations", "rmse_rel_initial", "rmse_rel", "converged")},
+            "box": {"wall_time_s": box["wall_time_s"], "steps": box["steps"],
+                    "snapshots": box["snapshots"]}}
+
+
+def box_report(box, validation):
+    """The box section of report.md."""
+    lines = [
+        "## The box on the vibrating table",
+        "",
+        f"The paper's scene (`data/scenes/pinto2018.yaml`, assumptions listed there) with "
+        f"per-fruit contacts drawn from the creep population and sampled diameters (seed "
+        f"{box['seed']}): {box['settle_s']:g} s of settling and 7200 s at 12 Hz, 1 mm, "
+        f"{box['steps']} steps of {box['dt_s']:.3g} s in {box['wall_time_s']:.0f} s wall "
+        "(run folder `box_run/`).",
+        "",
+        "| PCT | duration [s] | simulated [mm] | measured (paper) [mm] | inside | "
+        "covers measured range |",
+        "|---|---|---|---|---|---|",
+    ]
+    for pct, per in validation["metrics"].items():
+        for duration, m in per.items():
+            lines.append(f"| {pct} | {duration} | {m['sim_min_mm']:.2f}–{m['sim_max_mm']:.2f} | "
+                         f"{m['exp_min_mm']:.2f}–{m['exp_max_mm']:.2f} | "
+                         f"{'yes' if m['inside_measured_range'] else 'no'} | "
+                         f"{m['measured_range_covered']:.0%} |")
+    lines += [
+        "",
+        f"`permanent_mm`: {box['permanent_note']}. The measured values (taken 24 h after "
+        "the test) grow with duration; the Kelvin–Voigt ones do not.",
+        "",
+        "![box deformation map](box_run/deformation_map.png)",
+        "",
+        "![validation](validation.png)",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def _pm(p, fmt=".4g"):
