@@ -22,27 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from peachcal import export
-from peachcal.calibrate import calibrate_dem
 from peachcal.dem.run import Simulation
 from peachcal.dem.yade import run_yade, yade_executable
-from peachcal.demo import shipped_data_dir
-from peachcal.fit import fit_creep, fit_friction
-from peachcal.load import read_creep_csv, read_friction_csv
+from peachcal.demo import LabPipeline, shipped_data_dir
 from peachcal.simulate import build_box, load_scene, run_box
 
 PAPER_DT = 8e-6
-
-
-def shipped_params():
-    data = shipped_data_dir()
-    tests = [read_creep_csv(p) for p in sorted((data / "creep").glob("*.csv"))]
-    params = {"creep": export.creep_document([fit_creep(t, "kv") for t in tests]),
-              "friction": export.friction_document(
-                  fit_friction([read_friction_csv(data / "friction" / "shear_box.csv")])),
-              "fruit": export.fruit_section(tests)}
-    params.update(export.dem_sections(calibrate_dem(params), params))
-    return params
 
 
 def overlaps(packed, n_lower):
@@ -56,7 +41,7 @@ def main():
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
-    params = shipped_params()
+    params = LabPipeline().params
     config = load_scene(shipped_data_dir() / "scenes" / "pinto2018.yaml")
     if args.quick:
         config.snapshots = [600.0]

@@ -176,22 +176,14 @@ from pathlib import Path
 
 import pandas as pd
 
-from peachcal import export, plotting
-from peachcal.calibrate import calibrate_dem
-from peachcal.demo import shipped_data_dir
-from peachcal.fit import fit_creep, fit_friction
-from peachcal.load import read_creep_csv, read_friction_csv
+from peachcal import plotting
+from peachcal.demo import LabPipeline
 from peachcal.simulate import load_scene, run_box
 from peachcal.validate import validate
 
 warnings.simplefilter("ignore")
-data = shipped_data_dir()
-tests = [read_creep_csv(p) for p in sorted((data / "creep").glob("*.csv"))]
-params = {"creep": export.creep_document([fit_creep(t, "kv") for t in tests]),
-          "friction": export.friction_document(
-              fit_friction([read_friction_csv(data / "friction" / "shear_box.csv")])),
-          "fruit": export.fruit_section(tests)}
-params.update(export.dem_sections(calibrate_dem(params), params))
+lab = LabPipeline()  # fit-creep, fit-friction and calibrate-dem on the shipped data
+data, params = lab.data, lab.params
 config = load_scene(data / "scenes" / "pinto2018.yaml")
 pd.Series(config.assumptions)"""),
     ("md", """## One material for all fruits (the paper's setup)

@@ -19,7 +19,7 @@ from peachcal.load import read_creep_csv, read_friction_csv
 from peachcal.simulate import load_scene, run_box
 from peachcal.validate import validate
 
-__all__ = ["run_demo", "shipped_data_dir"]
+__all__ = ["LabPipeline", "run_demo", "shipped_data_dir"]
 
 
 def shipped_data_dir():
@@ -33,26 +33,36 @@ def shipped_data_dir():
     raise InputError("shipped data not found: reinstall peachcal (pip install .)")
 
 
-def run_demo(out_dir, data_dir=None):
-    """Fit the shipped lab data and write the demo folder; returns a summary dict."""
-    data = Path(data_dir) if data_dir is not None else shipped_data_dir()
-    creep_files = sorted((data / "creep").glob("*.csv"))
-    friction_files = sorted((data / "friction").glob("*.csv"))
-    if not creep_files or not friction_files:
-        raise InputError("no creep or friction CSV files in the shipped data", file=data)
-    tests = [read_creep_csv(f) for f in creep_files]
-    creep_fits = [fit_creep(t, "kv") for t in tests]
-    friction_fit = fit_friction([read_friction_csv(f) for f in friction_files])
-    creep_doc = export.creep_document(creep_fits)
-    friction_doc = export.friction_document(friction_fit)
+class LabPipeline:
+    """The lab stage on a data folder: the creep tests and their KV fits, the friction
+    fit, and params (creep, friction, fruit, dem, calibration sections)."""
 
+    def __init__(self, data_dir=None):
+        data = Path(data_dir) if data_dir is not None else shipped_data_dir()
+        creep_files = sorted((data / "creep").glob("*.csv"))
+        friction_files = sorted((data / "friction").glob("*.csv"))
+        if not creep_files or not friction_files:
+            raise InputError("no creep or friction CSV files in the data folder", file=data)
+        self.data = data
+        self.tests = [read_creep_csv(f) for f in creep_files]
+        self.creep_fits = [fit_creep(t, "kv") for t in self.tests]
+        self.friction_fit = fit_friction([read_friction_csv(f) for f in friction_files])
+        self.params = {"creep": export.creep_document(self.creep_fits),
+                       "friction": export.friction_document(self.friction_fit),
+                       "fruit": export.fruit_section(self.tests)}
+        self.calibration = calibrate_dem(self.params)
+        self.params.update(export.dem_sections(self.calibration, self.params))
+
+
+def run_demo(out_dir, data_dir=None):
+    """Run the pipeline on the shipped data and write the demo folder; returns a summary."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError("--out names a file, expected a folder", file=out_dir)
-    params = {"creep": creep_doc, "friction": friction_doc,
-              "fruit": export.fruit_section(tests)}
-    calibration = calibrate_dem(params)
-    params.update(export.dem_sections(calibration, params))
+    lab = LabPipeline(data_dir)
+    data, params, calibration = lab.data, lab.params, lab.calibration
+    creep_fits, friction_fit = lab.creep_fits, lab.friction_fit
+    creep_doc, friction_doc = params["creep"], params["friction"]
     files = {
         "creep_fit.png": plotting.figure_bytes(plotting.creep_figure(creep_fits),
                                                "creep_fit.png"),

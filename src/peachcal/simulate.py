@@ -22,9 +22,10 @@ import pandas as pd
 import yaml
 
 from peachcal import __version__
+from peachcal.dem.builders import box_walls
 from peachcal.dem.contact import Material
 from peachcal.dem.run import Simulation
-from peachcal.dem.scene import Scene, Wall
+from peachcal.dem.scene import Scene
 from peachcal.errors import InputError
 
 __all__ = ["BoxConfig", "build_box", "load_scene", "run_box"]
@@ -276,12 +277,7 @@ def build_box(config, params, seed=0, vibrating=True):
         t, x = read_acceleration_trace(config.trace_csv)
         values = np.column_stack([np.zeros_like(x), np.zeros_like(x), x])
         motion = {"kind": "trace", "times": t, "values": values}
-    size = (nx * pitch, ny * pitch)
-    walls = [Wall((0, 0, 0), (0, 0, 1), 0, **motion),
-             Wall((0, 0, 0), (1, 0, 0), 0, **motion),
-             Wall((size[0], 0, 0), (-1, 0, 0), 0, **motion),
-             Wall((0, 0, 0), (0, 1, 0), 0, **motion),
-             Wall((0, size[1], 0), (0, -1, 0), 0, **motion)]
+    walls = box_walls((nx * pitch, ny * pitch), material=0, **motion)
     scene = Scene(materials=[wood, *fruits], positions=positions, radii=diameters / 2,
                   sphere_material=np.arange(1, n + 1), walls=walls, gravity=(0.0, 0.0, -G))
     table = FruitTable(layer=layer, row=row, col=col, position=position, diameter=diameters,

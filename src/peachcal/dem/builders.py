@@ -7,7 +7,7 @@ import numpy as np
 from peachcal.dem.contact import Material
 from peachcal.dem.scene import Scene, Wall
 
-__all__ = ["PAPER_FRUIT", "PAPER_WOOD", "fruit_box", "pressed_sphere"]
+__all__ = ["PAPER_FRUIT", "PAPER_WOOD", "box_walls", "fruit_box", "pressed_sphere"]
 
 #: the paper's values (Pinto & Ferraz 2018), density 1032 kg/m^3 assumed (the printed
 #: 132 kg/m^3 is implausible for fruit); no tangential terms, as in the paper
@@ -34,11 +34,16 @@ def fruit_box(nx=3, ny=4, layers=2, fruit=PAPER_FRUIT, wood=PAPER_WOOD,
                  for k in range(layers) for j in range(ny) for i in range(nx)]
     motion = {"kind": "sine", "amplitude": (0.0, 0.0, amplitude), "frequency": frequency} \
         if amplitude > 0 else {}
-    size = (nx * diameter, ny * diameter)
-    walls = [Wall((0, 0, 0), (0, 0, 1), 1, **motion),
-             Wall((0, 0, 0), (1, 0, 0), 1, **motion),
-             Wall((size[0], 0, 0), (-1, 0, 0), 1, **motion),
-             Wall((0, 0, 0), (0, 1, 0), 1, **motion),
-             Wall((0, size[1], 0), (0, -1, 0), 1, **motion)]
+    walls = box_walls((nx * diameter, ny * diameter), material=1, **motion)
     return Scene(materials=[fruit, wood], positions=np.array(positions), radii=r,
                  sphere_material=0, walls=walls)
+
+
+def box_walls(size, material, **motion):
+    """An open box of inner size (x, y) [m] from the origin: bottom and four sides, all
+    moving with ``motion`` (Wall keywords; none = fixed)."""
+    return [Wall((0, 0, 0), (0, 0, 1), material, **motion),
+            Wall((0, 0, 0), (1, 0, 0), material, **motion),
+            Wall((size[0], 0, 0), (-1, 0, 0), material, **motion),
+            Wall((0, 0, 0), (0, 1, 0), material, **motion),
+            Wall((0, size[1], 0), (0, -1, 0), material, **motion)]
