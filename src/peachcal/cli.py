@@ -78,11 +78,20 @@ def main(verbose):
 
 
 def _fit_creep_files(files, model):
+    """Read, fit and diagnose; ``auto`` keeps the diagnosed model of each specimen."""
+    from peachcal.diagnose import diagnose_creep
     from peachcal.fit import fit_creep
     from peachcal.load import read_creep_csv
 
     tests = [read_creep_csv(f) for f in files]
-    return tests, [fit_creep(t, model) for t in _progress(tests, "fit-creep")]
+    fits = []
+    for test in _progress(tests, "fit-creep"):
+        base = fit_creep(test, "kv")
+        diagnosis, best = diagnose_creep(test, base)
+        fit = {"auto": best, "kv": base}.get(model) or fit_creep(test, model)
+        fit.diagnosis = diagnosis
+        fits.append(fit)
+    return tests, fits
 
 
 def _fit_friction_files(files, model):
@@ -108,13 +117,15 @@ def _write_outputs(out, sections, plot, figure):
         log.info("wrote %s", plot)
 
 
-_MODEL_HELP = "kv (the paper's), kv-instant, burgers or kv2."
+_MODEL_HELP = ("kv (the paper's), kv-instant, burgers, kv2, or auto: the model the "
+               "diagnosis of the residual chooses")
 
 
 @main.command("fit-creep")
 @click.argument("files", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--model", default="kv", show_default=True,
-              type=click.Choice(["kv", "kv-instant", "burgers", "kv2"]), help=_MODEL_HELP)
+              type=click.Choice(["kv", "kv-instant", "burgers", "kv2", "auto"]),
+              help=_MODEL_HELP)
 @click.option("--out", type=click.Path(path_type=Path),
               help="params.yaml to write or merge the 'creep' section into.")
 @click.option("--json", "as_json", is_flag=True, help="Print the document as JSON on stdout.")
@@ -144,7 +155,9 @@ def _echo_creep(doc):
     entries = doc.get("specimens", [doc])
     for entry in entries:
         params = ", ".join(f"{k} = {_fmt(v)}" for k, v in entry["parameters"].items())
-        flag = " (residual structured)" if entry["diagnosis"]["structured"] else ""
+        effects = entry["diagnosis"].get("effects")
+        flag = (f" (KV residual structured: {', '.join(effects) or '-'})"
+                if entry["diagnosis"]["structured"] else "")
         click.echo(f"{entry['sample_id']}: {params}; rmse {entry['statistics']['rmse']:.3g} m"
                    f"{flag}", err=True)
     if "population" in doc:

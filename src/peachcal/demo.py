@@ -13,6 +13,7 @@ from pathlib import Path
 
 from peachcal import __version__, export, plotting
 from peachcal.calibrate import calibrate_dem
+from peachcal.diagnose import diagnose_creep
 from peachcal.errors import InputError
 from peachcal.fit import fit_creep, fit_friction
 from peachcal.load import read_creep_csv, read_friction_csv
@@ -45,7 +46,11 @@ class LabPipeline:
             raise InputError("no creep or friction CSV files in the data folder", file=data)
         self.data = data
         self.tests = [read_creep_csv(f) for f in creep_files]
-        self.creep_fits = [fit_creep(t, "kv") for t in self.tests]
+        self.creep_fits = []
+        for test in self.tests:
+            fit = fit_creep(test, "kv")
+            fit.diagnosis, _ = diagnose_creep(test, fit)
+            self.creep_fits.append(fit)
         self.friction_fit = fit_friction([read_friction_csv(f) for f in friction_files])
         self.params = {"creep": export.creep_document(self.creep_fits),
                        "friction": export.friction_document(self.friction_fit),
@@ -96,6 +101,12 @@ def run_demo(out_dir, data_dir=None):
                             ("iterations", "rmse_rel_initial", "rmse_rel", "converged")},
             "box": {"wall_time_s": box["wall_time_s"], "steps": box["steps"],
                     "snapshots": box["snapshots"]}}
+
+
+def _effects(diagnosis):
+    effects = ", ".join(diagnosis.get("effects") or []) or "–"
+    others = diagnosis.get("ambiguous_with") or []
+    return effects + (f" ({', '.join(others)})" if others else "")
 
 
 def box_report(box, validation):
@@ -150,8 +161,8 @@ def report(creep_doc, friction_doc, calibration, dem, data_dir):
         "x(t) = F/k · (1 − exp(−t/t_rel)), t_rel = b/k; ± one standard error.",
         "",
         "| specimen | k [N/m] | b [N s/m] | t_rel [s] | corr(k,b) | RMSE [µm] | R² | "
-        "residual structured |",
-        "|---|---|---|---|---|---|---|---|",
+        "residual structured | diagnosed effect (ambiguous with) | RMSE after [µm] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in creep_doc["specimens"]:
         p = s["parameters"]
@@ -159,7 +170,7 @@ def report(creep_doc, friction_doc, calibration, dem, data_dir):
             f"| {s['sample_id']} | {_pm(p['k'])} | {_pm(p['b'])} | {_pm(p['t_rel'])} | "
             f"{s['correlations']['k,b']:.3f} | {s['statistics']['rmse'] * 1e6:.2f} | "
             f"{s['statistics']['r2']:.6f} | {'**yes**' if s['diagnosis']['structured'] else 'no'}"
-            " |")
+            f" | {_effects(s['diagnosis'])} | {s['diagnosis']['after']['rmse'] * 1e6:.2f} |")
     pop = creep_doc["population"]["parameters"]
     lines += [
         "",

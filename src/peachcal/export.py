@@ -67,6 +67,12 @@ def _specimen_entry(fit):
         },
         "provenance": _provenance([(test.source, test.sha256)], fit.model.name),
     }
+    if fit.extras:
+        entry["extras"] = list(fit.extras)
+    if fit.diagnosis is not None:
+        # the diagnosis speaks of the plain KV fit; residual_tests of the fit reported here
+        entry["diagnosis"] = {**fit.diagnosis, "residual_tests": entry["diagnosis"][
+            "residual_tests"]}
     if fit.moduli is not None:
         entry["moduli"] = {name: p.to_dict() for name, p in fit.moduli.items()}
     if fit.warnings:
@@ -75,9 +81,10 @@ def _specimen_entry(fit):
 
 
 def creep_document(fits):
-    """The fit-creep document for one or several specimens fitted with one model."""
-    if len({f.model.name for f in fits}) != 1:
-        raise ValueError("all specimens of one document share one model")
+    """The fit-creep document for one or several specimens. When the specimens' models
+    differ (``--model auto``), the population and the top-level parameters are those
+    they share (the KV element), and the top-level model is ``kv``."""
+    models = {f.model.name for f in fits}
     if len(fits) == 1:
         return _specimen_entry(fits[0])
     specimens = [_specimen_entry(f) for f in fits]
@@ -91,7 +98,7 @@ def creep_document(fits):
     n_points = sum(f.statistics["n"] for f in fits)
     tss = sum(float(((f.test.x - f.test.x.mean()) ** 2).sum()) for f in fits)
     doc = {
-        "model": fits[0].model.name,
+        "model": fits[0].model.name if len(models) == 1 else "kv",
         "parameters": parameters,
         "parameters_are": f"population mean of {n} specimens; stderr = sd / sqrt(n)",
         "statistics": {"rmse": math.sqrt(rss / n_points), "r2": 1 - rss / tss,
@@ -100,12 +107,16 @@ def creep_document(fits):
                        "n_specimens": n},
         "diagnosis": {"structured": any(bool(s["diagnosis"]["structured"]) for s in specimens),
                       "structured_specimens": [s["sample_id"] for s in specimens
-                                               if s["diagnosis"]["structured"]]},
+                                               if s["diagnosis"]["structured"]],
+                      "effects": {s["sample_id"]: s["diagnosis"]["effects"]
+                                  for s in specimens if "effects" in s["diagnosis"]}},
         "population": population,
         "specimens": specimens,
         "provenance": _provenance([(f.test.source, f.test.sha256) for f in fits],
                                   fits[0].model.name),
     }
+    if len(models) > 1:
+        doc["models"] = {s["sample_id"]: s["model"] for s in specimens}
     notes = [w for s in specimens for w in s.get("warnings", [])]
     if notes:
         doc["warnings"] = notes

@@ -17,7 +17,7 @@ from statsmodels.sandbox.stats.runs import runstest_1samp
 from statsmodels.tsa.stattools import acf, q_stat
 
 from peachcal.errors import FitError, InputError, PeachcalWarning
-from peachcal.models.creep import CREEP_MODELS, creep_response
+from peachcal.models.creep import CREEP_MODELS, ParameterSpec, creep_response
 
 __all__ = [
     "CreepFit",
@@ -70,6 +70,8 @@ class CreepFit:
     residual_tests: dict
     moduli: dict | None = None
     warnings: list = field(default_factory=list)
+    extras: tuple = ()
+    diagnosis: dict | None = None  # set by diagnose.diagnose_creep
 
 
 @dataclass(eq=False)
@@ -163,23 +165,55 @@ def _seeds(model, kv_fit):
     raise ValueError(f"no starting points for model {model.name!r}")
 
 
-def _minimize(model, test, start):
+#: terms beyond the constitutive model that a diagnosis may add (diagnose.py)
+EXTRA_TERMS = {
+    "offset": ParameterSpec("x0", "m", "sensor", "displacement offset of the sensor zero"),
+    "drift": ParameterSpec("v_drift", "m/s", "sensor", "sensor drift, linear in time"),
+    "ramp": ParameterSpec("t_ramp", "s", "load",
+                          "rise time of a load declared as a step (linear ramp)"),
+}
+
+
+def model_curve(model, p, test, extras=()):
+    """Displacement [m] of ``model`` with parameters ``p`` (and the extra terms) at the
+    test's samples."""
+    if "ramp" in extras and test.step_load:
+        force = test.force * np.clip(test.t / p["t_ramp"], 0.0, 1.0)
+        x = creep_response(model, p, test.t, force, False)
+    else:
+        x = creep_response(model, p, test.t, test.force, test.step_load)
+    if "offset" in extras:
+        x = x + p["x0"]
+    if "drift" in extras:
+        x = x + p["v_drift"] * (test.t - test.t[0])
+    return x
+
+
+def _minimize(model, test, start, extras=()):
     params = lmfit.Parameters()
     for spec in model.fitted:
         params.add(spec.name, value=start[spec.name], min=0.0)
     for spec, num, den in model.derived:
         params.add(spec.name, expr=f"{num}/{den}")
+    if "offset" in extras:
+        params.add("x0", value=float(test.x[0]) if not test.step_load else 0.0)
+    if "drift" in extras:
+        params.add("v_drift", value=0.0)
+    if "ramp" in extras:
+        params.add("t_ramp", value=0.02 * test.load_duration, min=1e-3 * test.load_duration,
+                   max=0.2 * test.load_duration)
 
     def residual(p):
-        return creep_response(model, p.valuesdict(), test.t, test.force, test.step_load) - test.x
+        return model_curve(model, p.valuesdict(), test, extras) - test.x
 
     if not np.all(np.isfinite(residual(params))):
         raise FitError(f"{test.source}: the {model.name} model is not finite at its start")
     return lmfit.minimize(residual, params, method="leastsq")
 
 
-def fit_creep(test, model="kv"):
-    """Fit ``model`` (a name of :data:`CREEP_MODELS`) to a :class:`CreepTest`."""
+def fit_creep(test, model="kv", extras=()):
+    """Fit ``model`` (a name of :data:`CREEP_MODELS`) to a :class:`CreepTest`, with the
+    extra terms of :data:`EXTRA_TERMS` named in ``extras`` (the diagnosis adds those)."""
     if model not in CREEP_MODELS:
         raise InputError(f"unknown creep model {model!r}: choose one of "
                          f"{', '.join(CREEP_MODELS)}", key="model")
@@ -190,21 +224,22 @@ def fit_creep(test, model="kv"):
                          file=test.source)
     k0, b0 = _kv_guess(test)
     kv = _minimize(CREEP_MODELS["kv"], test, {"k": k0, "b": b0})
-    if model == "kv":
+    extras = tuple(extras)
+    if model == "kv" and not extras:
         result = kv
     else:
         start = {"k": kv.params["k"].value, "b": kv.params["b"].value,
                  "duration": test.load_duration}
-        tries = [_minimize(spec, test, s) for s in _seeds(spec, start)]
+        tries = [_minimize(spec, test, s, extras) for s in _seeds(spec, start)]
         result = min(tries, key=lambda r: (not r.success, r.chisqr))
         if model == "kv2" and result.params["t_rel"].value > result.params["t_rel2"].value:
             swapped = {"k": result.params["k2"].value, "b": result.params["b2"].value,
                        "k2": result.params["k"].value, "b2": result.params["b"].value}
-            result = _minimize(spec, test, swapped)
-    return _creep_report(test, spec, result)
+            result = _minimize(spec, test, swapped, extras)
+    return _creep_report(test, spec, result, extras)
 
 
-def _creep_report(test, spec, result):
+def _creep_report(test, spec, result, extras=()):
     notes = []
     curve = test.x + np.asarray(result.residual, dtype=float)  # lmfit's residual: fit - data
     residual = test.x - curve
@@ -213,7 +248,7 @@ def _creep_report(test, spec, result):
     tss = float(np.sum((test.x - test.x.mean()) ** 2))
     converged = bool(result.success and result.errorbars)
     parameters = {}
-    for p in spec.parameters:
+    for p in spec.parameters + tuple(EXTRA_TERMS[e] for e in extras):
         lp = result.params[p.name]
         parameters[p.name] = Param(float(lp.value), None if lp.stderr is None else
                                    float(lp.stderr), p.unit)
@@ -249,12 +284,13 @@ def _creep_report(test, spec, result):
     return CreepFit(test=test, model=spec, parameters=parameters, correlations=correlations,
                     statistics=statistics, converged=converged, message=str(result.message),
                     curve=curve, residual=residual, residual_tests=residual_structure(residual),
-                    moduli=moduli, warnings=notes)
+                    moduli=moduli, warnings=notes, extras=tuple(extras))
 
 
 def population_summary(fits):
-    """Mean, sd (n-1), cv of each parameter over specimens, and their correlation."""
-    names = list(fits[0].parameters)
+    """Mean, sd (n-1), cv of each parameter over specimens, and their correlation
+    (over the parameters all specimens share, when their models differ)."""
+    names = [name for name in fits[0].parameters if all(name in f.parameters for f in fits)]
     values = np.array([[f.parameters[name].value for name in names] for f in fits])
     n = len(fits)
     mean = values.mean(axis=0)

@@ -1,0 +1,99 @@
+"""The diagnosis of a creep fit: is the residual structured, and which effect of the
+catalogue (DESIGN.md §4) explains it?
+
+Each candidate effect is the fitted model augmented by one element or term; a
+candidate explains the residual when it lowers the BIC by at least
+:data:`MIN_BIC_GAIN` (strong evidence) *and* leaves a residual that the runs and
+Ljung–Box tests call white. The best such candidate names the effect; others
+within :data:`MIN_BIC_GAIN` of it, also white, are ``ambiguous_with``. A structured
+residual that no candidate whitens is ``unexplained``: no name is forced onto it.
+Only one effect per curve is sought (combinations are not tried yet).
+"""
+
+import warnings
+
+from peachcal.errors import PeachcalWarning
+from peachcal.fit import EXTRA_TERMS, fit_creep
+
+__all__ = ["CANDIDATES", "EFFECTS", "MIN_BIC_GAIN", "diagnose_creep"]
+
+#: creep effect names (the interface of DESIGN.md §4)
+EFFECTS = ("instantaneous-elasticity", "viscous-flow", "second-retardation", "load-ramp",
+           "baseline-offset", "sensor-drift", "nonlinear-stiffness")
+UNEXPLAINED = "unexplained"
+
+#: effect -> (creep model, extra terms) added to the plain KV fit
+CANDIDATES = {
+    "instantaneous-elasticity": ("kv-instant", ()),
+    "viscous-flow": ("burgers", ()),
+    "second-retardation": ("kv2", ()),
+    "load-ramp": ("kv", ("ramp",)),
+    "baseline-offset": ("kv", ("offset",)),
+    "sensor-drift": ("kv", ("offset", "drift")),
+}
+
+#: BIC decrease that counts as strong evidence (Kass & Raftery 1995: > 10)
+MIN_BIC_GAIN = 10.0
+
+_MEANING = {
+    "k_inst": "instantaneous (elastic) spring in series: F/k_inst appears at once",
+    "b_flow": "series dashpot: viscous flow at F/b_flow, irrecoverable",
+    "k2": "second Kelvin–Voigt element (stiffness)",
+    "b2": "second Kelvin–Voigt element (damping)",
+    "t_rel2": "retardation time of the second element",
+}
+
+
+def _added_parameters(candidate, base):
+    added = {}
+    for name, p in candidate.parameters.items():
+        if name in base.parameters:
+            continue
+        meaning = _MEANING.get(name)
+        if meaning is None:
+            meaning = next((s.meaning for s in EXTRA_TERMS.values() if s.name == name), "")
+        added[name] = {**p.to_dict(), "meaning": meaning}
+    return added
+
+
+def diagnose_creep(test, base=None):
+    """Diagnose the KV fit of ``test``; returns (diagnosis dict, best fit).
+
+    The best fit is the base KV fit when no effect is found.
+    """
+    base = base if base is not None else fit_creep(test, "kv")
+    before = {"model": base.model.name, "rmse": base.statistics["rmse"],
+              "bic": base.statistics["bic"]}
+    diagnosis = {"structured": bool(base.residual_tests["structured"]), "effects": [],
+                 "ambiguous_with": [], "before": before, "after": dict(before),
+                 "candidates": {}}
+    if not base.residual_tests["structured"]:
+        return diagnosis, base
+    fits = {}
+    for effect, (model, extras) in CANDIDATES.items():
+        if effect == "load-ramp" and not test.step_load:
+            continue  # a measured load history already holds the ramp
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PeachcalWarning)
+            fit = fit_creep(test, model, extras)
+        fits[effect] = fit
+        diagnosis["candidates"][effect] = {
+            "model": model, "extras": list(extras), "rmse": fit.statistics["rmse"],
+            "bic_gain": base.statistics["bic"] - fit.statistics["bic"],
+            "white": not fit.residual_tests["structured"], "converged": fit.converged}
+    good = sorted((e for e, c in diagnosis["candidates"].items()
+                   if c["bic_gain"] >= MIN_BIC_GAIN and c["white"] and c["converged"]),
+                  key=lambda e: fits[e].statistics["bic"])
+    if not good:
+        diagnosis["effects"] = [UNEXPLAINED]
+        return diagnosis, base
+    best = good[0]
+    diagnosis["effects"] = [best]
+    diagnosis["ambiguous_with"] = [
+        e for e in good[1:]
+        if fits[e].statistics["bic"] - fits[best].statistics["bic"] < MIN_BIC_GAIN]
+    chosen = fits[best]
+    diagnosis["after"] = {"model": chosen.model.name + "".join(f"+{x}" for x in chosen.extras),
+                          "rmse": chosen.statistics["rmse"], "bic": chosen.statistics["bic"]}
+    diagnosis["added_parameters"] = _added_parameters(chosen, base)
+    return diagnosis, chosen
