@@ -100,3 +100,40 @@ def test_shipped_specimens_with_undeclared_effects(data_dir):
             assert diagnosis["effects"] == [], sample
         else:
             assert effect in named and diagnosis["effects"][0] == effect, (sample, diagnosis)
+
+
+# --- friction ---------------------------------------------------------------------------
+
+def _friction(**kwargs):
+    from peachcal.diagnose import diagnose_friction
+    from peachcal.synthetic import friction_test
+
+    return diagnose_friction([friction_test(**kwargs)])
+
+
+@pytest.mark.parametrize(("kwargs", "effect"), [
+    ({"offset": 0.4}, "constant-offset"),
+    ({"mu_slope": 0.01}, "load-dependent-friction"),
+])
+def test_undeclared_friction_effects_are_named(kwargs, effect):
+    for seed in range(5):
+        diagnosis, fit = _friction(noise=0.05, seed=seed, **kwargs)
+        assert diagnosis["effects"] == [effect], (seed, diagnosis)
+        assert diagnosis["after"]["rmse"] < diagnosis["before"]["rmse"]
+    offset = diagnosis["added_parameters"].get("offset_N")
+    if effect == "constant-offset":
+        assert offset["value"] == pytest.approx(0.4, abs=4 * offset["stderr"])
+
+
+def test_clean_friction_data_gives_no_effect_in_95_percent_of_200_replicates():
+    clean = sum(_friction(noise=0.05, seed=40_000 + s)[0]["effects"] == [] for s in range(200))
+    assert clean >= 190, clean
+
+
+def test_shipped_friction_file_is_clean(data_dir):
+    from peachcal.diagnose import diagnose_friction
+    from peachcal.load import read_friction_csv
+
+    diagnosis, _ = diagnose_friction([read_friction_csv(data_dir / "friction" /
+                                                        "shear_box.csv")])
+    assert diagnosis["effects"] == []

@@ -95,10 +95,17 @@ def _fit_creep_files(files, model):
 
 
 def _fit_friction_files(files, model):
+    """Read, fit and diagnose; ``auto`` keeps the diagnosed model."""
+    from peachcal.diagnose import diagnose_friction
     from peachcal.fit import fit_friction
     from peachcal.load import read_friction_csv
 
-    return fit_friction([read_friction_csv(f) for f in files], model)
+    tests = [read_friction_csv(f) for f in files]
+    base = fit_friction(tests, "coulomb")
+    diagnosis, best = diagnose_friction(tests, base)
+    fit = {"auto": best, "coulomb": base}.get(model) or fit_friction(tests, model)
+    fit.diagnosis = diagnosis
+    return fit
 
 
 def _write_outputs(out, sections, plot, figure):
@@ -169,8 +176,9 @@ def _echo_creep(doc):
 @main.command("fit-friction")
 @click.argument("files", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--model", default="coulomb", show_default=True,
-              type=click.Choice(["coulomb", "offset"]),
-              help="coulomb: F = mu N through the origin; offset: F = c + mu N.")
+              type=click.Choice(["coulomb", "offset", "load-dependent", "auto"]),
+              help="coulomb: F = mu N through the origin; offset: F = c + mu N; "
+                   "load-dependent: F = (mu + beta N) N; auto: the diagnosed one.")
 @click.option("--out", type=click.Path(path_type=Path),
               help="params.yaml to write or merge the 'friction' section into.")
 @click.option("--json", "as_json", is_flag=True, help="Print the document as JSON on stdout.")

@@ -13,9 +13,10 @@ Only one effect per curve is sought (combinations are not tried yet).
 import warnings
 
 from peachcal.errors import PeachcalWarning
-from peachcal.fit import EXTRA_TERMS, fit_creep
+from peachcal.fit import EXTRA_TERMS, fit_creep, fit_friction
 
-__all__ = ["CANDIDATES", "EFFECTS", "MIN_BIC_GAIN", "diagnose_creep"]
+__all__ = ["CANDIDATES", "EFFECTS", "FRICTION_EFFECTS", "MIN_BIC_GAIN", "diagnose_creep",
+           "diagnose_friction"]
 
 #: creep effect names (the interface of DESIGN.md §4)
 EFFECTS = ("instantaneous-elasticity", "viscous-flow", "second-retardation", "load-ramp",
@@ -96,4 +97,60 @@ def diagnose_creep(test, base=None):
     diagnosis["after"] = {"model": chosen.model.name + "".join(f"+{x}" for x in chosen.extras),
                           "rmse": chosen.statistics["rmse"], "bic": chosen.statistics["bic"]}
     diagnosis["added_parameters"] = _added_parameters(chosen, base)
+    return diagnosis, chosen
+
+
+# --- friction ---------------------------------------------------------------------------
+
+#: friction effect -> the model that adds it to Coulomb through the origin
+FRICTION_EFFECTS = {"constant-offset": "offset", "load-dependent-friction": "load-dependent"}
+#: significance of the added term (nested F-test); a shear box has tens of trials, too few
+#: for the BIC rule of the creep curves
+FRICTION_ALPHA = 0.01
+
+
+def diagnose_friction(tests, base=None):
+    """Diagnose the Coulomb fit of ``tests``; returns (diagnosis dict, best fit).
+
+    A candidate counts when its added term is significant (F-test, p < FRICTION_ALPHA)
+    and it lowers the BIC; the best by BIC is named, the others that count and are
+    within MIN_BIC_GAIN of it are ``ambiguous_with``.
+    """
+    base = base if base is not None else fit_friction(tests, "coulomb")
+    before = {"model": base.model, "rmse": base.statistics["rmse"],
+              "bic": base.statistics["bic"]}
+    diagnosis = {"structured": bool(base.residual_tests["structured"]), "effects": [],
+                 "ambiguous_with": [], "before": before, "after": dict(before),
+                 "candidates": {}}
+    fits = {}
+    for effect, model in FRICTION_EFFECTS.items():
+        fit = fit_friction(tests, model)
+        _, p_value, _ = fit.ols.compare_f_test(base.ols)
+        fits[effect] = fit
+        diagnosis["candidates"][effect] = {
+            "model": model, "rmse": fit.statistics["rmse"], "p_value": float(p_value),
+            "bic_gain": base.statistics["bic"] - fit.statistics["bic"]}
+    good = sorted((e for e, c in diagnosis["candidates"].items()
+                   if c["p_value"] < FRICTION_ALPHA and c["bic_gain"] > 0),
+                  key=lambda e: fits[e].statistics["bic"])
+    if good:
+        diagnosis["structured"] = True
+    if not good:
+        if diagnosis["structured"]:
+            diagnosis["effects"] = [UNEXPLAINED]
+        return diagnosis, base
+    best = good[0]
+    chosen = fits[best]
+    diagnosis["effects"] = [best]
+    diagnosis["ambiguous_with"] = [
+        e for e in good[1:]
+        if fits[e].statistics["bic"] - chosen.statistics["bic"] < MIN_BIC_GAIN]
+    diagnosis["after"] = {"model": chosen.model, "rmse": chosen.statistics["rmse"],
+                          "bic": chosen.statistics["bic"]}
+    added = chosen.offset if chosen.offset is not None else chosen.slope
+    name = "offset_N" if chosen.offset is not None else "beta"
+    diagnosis["added_parameters"] = {name: {**added.to_dict(), "meaning": (
+        "apparatus friction or adhesion: shear force at zero load" if name == "offset_N"
+        else "change of the friction coefficient with the normal load")},
+        "mu": chosen.mu.to_dict()}
     return diagnosis, chosen

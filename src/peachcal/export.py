@@ -138,14 +138,24 @@ def fruit_section(tests):
     return section or None
 
 
+def _detected_offset(fit):
+    """The offset of the fit, or the one the diagnosis detected; None otherwise."""
+    if fit.offset is not None:
+        return fit.offset.to_dict()
+    added = (fit.diagnosis or {}).get("added_parameters", {})
+    if "constant-offset" in (fit.diagnosis or {}).get("effects", []) and "offset_N" in added:
+        return {k: added["offset_N"][k] for k in ("value", "stderr", "unit")}
+    return None
+
+
 def friction_document(fit):
     """The fit-friction document (DESIGN.md §3)."""
     doc = {
         "model": fit.model,
         "parameters": {"mu": {**fit.mu.to_dict(), "ci95": list(fit.mu_ci95)},
-                       "offset_N": None if fit.offset is None else fit.offset.to_dict()},
+                       "offset_N": _detected_offset(fit)},
         "statistics": fit.statistics,
-        "diagnosis": {"structured": fit.residual_tests["structured"],
+        "diagnosis": {**(fit.diagnosis or {"structured": fit.residual_tests["structured"]}),
                       "residual_tests": {"runs_p": fit.residual_tests["runs_p"],
                                          "ljung_box_p": fit.residual_tests["ljung_box_p"]}},
         "trials": {"n": len(fit.normal), "normal_N_min": float(fit.normal.min()),

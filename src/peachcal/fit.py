@@ -89,6 +89,9 @@ class FrictionFit:
     shear: np.ndarray
     curve: np.ndarray
     warnings: list = field(default_factory=list)
+    slope: Param | None = None  # beta of the load-dependent model [1/N]
+    ols: object = None  # the statsmodels result (for nested-model tests)
+    diagnosis: dict | None = None  # set by diagnose.diagnose_friction
 
     @property
     def residual(self):
@@ -312,14 +315,15 @@ def population_summary(fits):
 
 # --- friction ---------------------------------------------------------------------------
 
-FRICTION_FIT_MODELS = ("coulomb", "offset")
+FRICTION_FIT_MODELS = ("coulomb", "offset", "load-dependent")
 
 
 def fit_friction(tests, model="coulomb"):
-    """Fit mu (and the offset with ``model="offset"``) to the pooled trials of ``tests``."""
+    """Fit the pooled trials of ``tests``: ``coulomb`` F = mu N through the origin,
+    ``offset`` F = c + mu N, ``load-dependent`` F = (mu + beta N) N."""
     if model not in FRICTION_FIT_MODELS:
-        raise InputError(f"unknown friction model {model!r}: choose coulomb or offset",
-                         key="model")
+        raise InputError(f"unknown friction model {model!r}: choose "
+                         f"{', '.join(FRICTION_FIT_MODELS)}", key="model")
     tests = list(tests)
     normal = np.concatenate([t.normal for t in tests])
     shear = np.concatenate([t.shear for t in tests])
@@ -328,14 +332,18 @@ def fit_friction(tests, model="coulomb"):
     if n <= n_params + 1:
         raise InputError(f"{n} trials are too few to fit the {model} model",
                          file=tests[0].source)
-    design = normal[:, None] if model == "coulomb" else sm.add_constant(normal, prepend=True)
+    design = {"coulomb": normal[:, None],
+              "offset": sm.add_constant(normal, prepend=True),
+              "load-dependent": np.column_stack([normal, normal**2])}[model]
     result = sm.OLS(shear, design).fit()
-    mu_index = 0 if model == "coulomb" else 1
+    mu_index = 1 if model == "offset" else 0
     ci = result.conf_int(alpha=0.05)[mu_index]
     mu = Param(float(result.params[mu_index]), float(result.bse[mu_index]), "1")
-    offset = None
+    offset = slope = None
     if model == "offset":
         offset = Param(float(result.params[0]), float(result.bse[0]), "N")
+    if model == "load-dependent":
+        slope = Param(float(result.params[1]), float(result.bse[1]), "1/N")
     curve = design @ result.params
     residual = shear - curve
     rss = float(residual @ residual)
@@ -347,7 +355,7 @@ def fit_friction(tests, model="coulomb"):
     if not 0 < mu.value < 2:
         _warn(notes, f"mu = {mu.value:.3g} is outside 0-2, implausible for fruit on fruit")
     return FrictionFit(tests=tests, model=model, mu=mu, mu_ci95=(float(ci[0]), float(ci[1])),
-                       offset=offset, statistics=statistics,
+                       offset=offset, slope=slope, ols=result, statistics=statistics,
                        # ordered by load, so that a trend against load shows as runs
                        residual_tests=residual_structure(residual[np.argsort(normal)]),
                        normal=normal, shear=shear, curve=curve, warnings=notes)
