@@ -117,7 +117,7 @@ def _friction(**kwargs):
 ])
 def test_undeclared_friction_effects_are_named(kwargs, effect):
     for seed in range(5):
-        diagnosis, fit = _friction(noise=0.05, seed=seed, **kwargs)
+        diagnosis, _ = _friction(noise=0.05, seed=seed, **kwargs)
         assert diagnosis["effects"] == [effect], (seed, diagnosis)
         assert diagnosis["after"]["rmse"] < diagnosis["before"]["rmse"]
     offset = diagnosis["added_parameters"].get("offset_N")
