@@ -137,3 +137,37 @@ def test_shipped_friction_file_is_clean(data_dir):
     diagnosis, _ = diagnose_friction([read_friction_csv(data_dir / "friction" /
                                                         "shear_box.csv")])
     assert diagnosis["effects"] == []
+
+
+# --- across load levels -----------------------------------------------------------------
+
+def _load_series(stiffening, seed):
+    from peachcal.fit import fit_creep
+
+    rng = np.random.default_rng(seed)
+    fits = []
+    for i, force in enumerate((1.0, 1.5, 2.0, 2.5, 3.0, 3.5)):
+        k = 1044.0 * (1 + stiffening * (force - 2.25)) * rng.lognormal(0, 0.05)
+        fits.append(fit_creep(creep_test({"k": k, "b": k * 37.1}, force=force,
+                                          seed=seed * 10 + i), "kv"))
+    return fits
+
+
+def test_nonlinear_stiffness_across_load_levels():
+    from peachcal.diagnose import diagnose_load_levels
+
+    found = diagnose_load_levels(_load_series(0.2, seed=1))
+    assert found["effects"] == ["nonlinear-stiffness"]
+    assert found["added_parameters"]["dk_dF"]["value"] == pytest.approx(0.2 * 1044, rel=0.3)
+    assert found["after"]["rmse_k"] < found["before"]["rmse_k"]
+    clean = sum(diagnose_load_levels(_load_series(0.0, seed=s))["effects"] == []
+                for s in range(20))
+    assert clean >= 19
+
+
+def test_one_load_level_says_nothing():
+    from peachcal.diagnose import diagnose_load_levels
+    from peachcal.fit import fit_creep
+
+    fits = [fit_creep(creep_test(PAPER, seed=s), "kv") for s in range(3)]
+    assert diagnose_load_levels(fits) is None

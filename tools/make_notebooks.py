@@ -65,6 +65,23 @@ for t, f in zip(tests, fits):
                      "RMSE [µm]": g.statistics["rmse"] * 1e6,
                      "structured": g.residual_tests["structured"]})
 pd.DataFrame(rows).round(2)"""),
+    ("md", """## Diagnosis: which effect does the KV contact miss?
+
+Each catalogue effect is fitted as an augmented model; it is named when it lowers
+the BIC by at least 10 and leaves a white residual. `ambiguous_with` lists what the
+data cannot tell apart (a step test without a baseline cannot separate an
+instantaneous spring from a sensor offset; without a recovery segment, flow from
+drift)."""),
+    ("code", """from peachcal.diagnose import diagnose_creep
+
+rows = []
+for t, f in zip(tests, fits):
+    d, best = diagnose_creep(t, f)
+    rows.append({"specimen": t.sample_id, "effects": ", ".join(d["effects"]) or "-",
+                 "ambiguous with": ", ".join(d["ambiguous_with"]) or "-",
+                 "RMSE before [µm]": d["before"]["rmse"] * 1e6,
+                 "RMSE after [µm]": d["after"]["rmse"] * 1e6})
+pd.DataFrame(rows).round(2)"""),
     ("md", "## Population: the biological spread across specimens"),
     ("code", """doc = export.creep_document(fits)
 pd.DataFrame(doc["population"]["parameters"]).T"""),

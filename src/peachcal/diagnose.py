@@ -16,7 +16,7 @@ from peachcal.errors import PeachcalWarning
 from peachcal.fit import EXTRA_TERMS, fit_creep, fit_friction
 
 __all__ = ["CANDIDATES", "EFFECTS", "FRICTION_EFFECTS", "MIN_BIC_GAIN", "diagnose_creep",
-           "diagnose_friction"]
+           "diagnose_friction", "diagnose_load_levels"]
 
 #: creep effect names (the interface of DESIGN.md §4)
 EFFECTS = ("instantaneous-elasticity", "viscous-flow", "second-retardation", "load-ramp",
@@ -154,3 +154,41 @@ def diagnose_friction(tests, base=None):
         else "change of the friction coefficient with the normal load")},
         "mu": chosen.mu.to_dict()}
     return diagnosis, chosen
+
+
+# --- across load levels -----------------------------------------------------------------
+
+#: significance of a trend of the stiffness with the load
+LOAD_ALPHA = 0.01
+
+
+def diagnose_load_levels(fits):
+    """``nonlinear-stiffness``: does the fitted stiffness k change with the load?
+
+    Needs three specimens or more at two load levels or more (5 % apart). The linear
+    model says k does not depend on F; a regression k = k0 + s (F - F_mean) with
+    s significant (p < LOAD_ALPHA) names the effect. Returns a dict or None.
+    """
+    import numpy as np
+    import statsmodels.api as sm
+
+    force = np.array([f.test.nominal_force for f in fits])
+    k = np.array([f.parameters["k"].value for f in fits])
+    if len(fits) < 3 or np.ptp(force) < 0.05 * force.mean():
+        return None
+    centred = force - force.mean()
+    trend = sm.OLS(k, sm.add_constant(centred)).fit()
+    p_value = float(trend.pvalues[1])
+    detected = p_value < LOAD_ALPHA
+    before = float(np.sqrt(np.mean((k - k.mean()) ** 2)))
+    after = float(np.sqrt(np.mean(trend.resid**2))) if detected else before
+    return {"effects": ["nonlinear-stiffness"] if detected else [],
+            "loads_N": force.tolist(), "k_N_m": k.tolist(), "p_value": p_value,
+            "before": {"model": "k independent of the load", "rmse_k": before},
+            "after": {"model": "k linear in the load" if detected else
+                      "k independent of the load", "rmse_k": after},
+            "added_parameters": {"dk_dF": {
+                "value": float(trend.params[1]), "stderr": float(trend.bse[1]),
+                "unit": "1/m", "meaning": "change of the stiffness per newton of load "
+                                          "(at the mean load of the specimens)"}}
+            if detected else {}}

@@ -117,6 +117,11 @@ def creep_document(fits):
     }
     if len(models) > 1:
         doc["models"] = {s["sample_id"]: s["model"] for s in specimens}
+    from peachcal.diagnose import diagnose_load_levels
+
+    across = diagnose_load_levels(fits)
+    if across is not None:
+        doc["diagnosis"]["load_levels"] = across
     notes = [w for s in specimens for w in s.get("warnings", [])]
     if notes:
         doc["warnings"] = notes
