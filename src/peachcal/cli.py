@@ -108,13 +108,15 @@ def _fit_friction_files(files, model):
     return fit
 
 
-def _write_outputs(out, sections, plot, figure):
-    """Merge into params.yaml, then the figure; everything was computed before."""
+def _write_outputs(out, document, plot, figure):
+    """Render the YAML document and the figure, then write both atomically: a failure
+    while rendering (a malformed params file to merge into, say) leaves no file.
+
+    ``document()`` and ``figure()`` are called only for the outputs asked for.
+    """
     from peachcal import export, plotting
 
-    payload = None
-    if out is not None:
-        payload = export.dump_yaml(export.merge_params(out, sections))
+    payload = export.dump_yaml(document()) if out is not None else None
     image = plotting.figure_bytes(figure(), plot) if plot is not None else None
     if payload is not None:
         export.write_atomic(out, payload)
@@ -122,6 +124,13 @@ def _write_outputs(out, sections, plot, figure):
     if image is not None:
         export.write_atomic(plot, image)
         log.info("wrote %s", plot)
+
+
+def _merged(out, sections):
+    """The params document at ``out`` with ``sections`` merged in (for --out)."""
+    from peachcal import export
+
+    return lambda: export.merge_params(out, sections)
 
 
 _MODEL_HELP = ("kv (the paper's), kv-instant, burgers, kv2, or auto: the model the "
@@ -146,7 +155,7 @@ def fit_creep_cmd(files, model, out, as_json, plot):
     tests, fits = _fit_creep_files(files, model)
     doc = export.creep_document(fits)
     sections = {"creep": doc, "fruit": export.fruit_section(tests)}
-    _write_outputs(out, sections, plot, lambda: plotting.creep_figure(fits))
+    _write_outputs(out, _merged(out, sections), plot, lambda: plotting.creep_figure(fits))
     export.emit(doc, as_json=as_json, stream=sys.stdout)
     if not as_json:
         _echo_creep(doc)
@@ -191,7 +200,8 @@ def fit_friction_cmd(files, model, out, as_json, plot):
     out, plot = _check_output(out), _check_output(plot, figure=True, option="--plot")
     fit = _fit_friction_files(files, model)
     doc = export.friction_document(fit)
-    _write_outputs(out, {"friction": doc}, plot, lambda: plotting.friction_figure(fit))
+    _write_outputs(out, _merged(out, {"friction": doc}), plot,
+                   lambda: plotting.friction_figure(fit))
     export.emit(doc, as_json=as_json, stream=sys.stdout)
     if not as_json:
         mu = doc["parameters"]["mu"]
@@ -225,14 +235,8 @@ def calibrate_dem_cmd(params_file, out, as_json, plot, dt):
     sections = export.dem_sections(result, params)
     # --out gets the whole params document with the dem sections added (the usual
     # call names the same file as PARAMS)
-    payload = (export.dump_yaml(export.merge_params(None, {**params, **sections}))
-               if out is not None else None)
-    image = (plotting.figure_bytes(plotting.calibration_figure(result), plot)
-             if plot is not None else None)
-    if payload is not None:
-        export.write_atomic(out, payload)
-    if image is not None:
-        export.write_atomic(plot, image)
+    _write_outputs(out, lambda: export.merge_params(None, {**params, **sections}), plot,
+                   lambda: plotting.calibration_figure(result))
     export.emit(sections, as_json=as_json, stream=sys.stdout)
     if not as_json:
         inputs = ", ".join(f"{k} = {v:.5g}" for k, v in result.inputs.items())
@@ -357,12 +361,7 @@ def validate_cmd(run_dir, measured, out, as_json, plot):
 
     out, plot = _check_output(out), _check_output(plot, figure=True, option="--plot")
     doc, _ = validate(run_dir, measured)
-    payload = export.dump_yaml(doc) if out is not None else None
-    image = plotting.figure_bytes(plotting.validation_figure(doc), plot) if plot else None
-    if payload is not None:
-        export.write_atomic(out, payload)
-    if image is not None:
-        export.write_atomic(plot, image)
+    _write_outputs(out, lambda: doc, plot, lambda: plotting.validation_figure(doc))
     export.emit(doc, as_json=as_json, stream=sys.stdout)
     if not as_json:
         for pct, per in doc["metrics"].items():

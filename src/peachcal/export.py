@@ -21,7 +21,7 @@ from peachcal.errors import InputError, PeachcalWarning
 from peachcal.fit import population_summary
 
 __all__ = ["creep_document", "dump_yaml", "emit", "friction_document", "load_params",
-           "merge_params", "validate_params", "write_atomic"]
+           "merge_params", "read_yaml", "validate_params", "write_atomic"]
 
 #: plausible density of whole fruit [kg/m^3]; the paper prints 132 kg/m^3
 FRUIT_DENSITY_RANGE = (800.0, 1300.0)
@@ -309,26 +309,32 @@ def validate_params(doc, path="params.yaml"):
     return doc
 
 
-def load_params(path):
-    """Read and validate a params.yaml; InputError names the offending key."""
+def read_yaml(path, what):
+    """A YAML file as Python data; every problem an InputError naming the file (and the
+    line of a syntax error). ``what`` names the expected file in the messages."""
     path = Path(path)
     if path.is_dir():
-        raise InputError("is a directory, expected a params YAML file", file=path)
+        raise InputError(f"is a directory, expected a {what} YAML file", file=path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError("no such file", file=path) from None
     except UnicodeDecodeError:
-        raise InputError("not UTF-8 text, expected a params YAML file", file=path) from None
+        raise InputError(f"not UTF-8 text, expected a {what} YAML file", file=path) from None
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror}", file=path) from None
     try:
-        doc = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         row = mark.line + 1 if mark is not None else None
         problem = getattr(exc, "problem", None) or "malformed YAML"
         raise InputError(f"malformed YAML: {problem}", file=path, row=row) from None
+
+
+def load_params(path):
+    """Read and validate a params.yaml; InputError names the offending key."""
+    doc = read_yaml(path, "params")
     if doc is None:
         raise InputError("empty params file", file=path)
     return validate_params(doc, path)

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import yaml
 
 from peachcal import __version__
 from peachcal.dem.builders import box_walls
@@ -99,17 +98,10 @@ def _choice(value, allowed, path, key):
 
 def load_scene(path):
     """Read and check a scene file; InputError names the key."""
+    from peachcal.export import read_yaml
+
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("no such file", file=path) from None
-    except IsADirectoryError:
-        raise InputError("is a directory, expected a scene YAML file", file=path) from None
-    except (UnicodeDecodeError, yaml.YAMLError) as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise InputError("malformed YAML", file=path,
-                         row=None if mark is None else mark.line + 1) from None
+    doc = read_yaml(path, "scene")
     if not isinstance(doc, dict):
         raise InputError("expected a YAML mapping", file=path)
     known = {"scene", "source", "box", "fruit", "excitation", "run", "assumptions"}
@@ -380,7 +372,7 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
     def report(offset):
         return None if progress is None else (lambda t: progress(offset + t, total))
 
-    settle = Simulation(settle_scene, dt=dt if dt is not None else None)
+    settle = Simulation(settle_scene, dt=dt)
     vib = Simulation(scene, dt=dt)
     if phase == "settle":
         if checkpoint is not None:
