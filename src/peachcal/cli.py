@@ -247,15 +247,14 @@ def calibrate_dem_cmd(params_file, out, as_json, plot, dt):
                    f"{'converged' if result.converged else 'NOT converged'}", err=True)
 
 
-def _snapshot_list(text):
+def _seconds_list(text, option="--snapshots"):
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise InputError(f"--snapshots {text!r}: expected seconds separated by commas",
-                         key="--snapshots") from None
-    if not values or any(v <= 0 for v in values) or sorted(values) != values:
-        raise InputError(f"--snapshots {text!r}: positive, increasing times",
-                         key="--snapshots")
+        raise InputError(f"{option} {text!r}: expected seconds separated by commas",
+                         key=option) from None
+    if not values or any(not v > 0 for v in values) or sorted(values) != values:
+        raise InputError(f"{option} {text!r}: positive, increasing times", key=option)
     return values
 
 
@@ -301,7 +300,7 @@ def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, 
         scene_file = scene_file or shipped_data_dir() / "scenes" / "pinto2018.yaml"
         config = load_scene(scene_file)
         if snapshots:
-            config.snapshots = _snapshot_list(snapshots)
+            config.snapshots = _seconds_list(snapshots)
         if settle is not None:
             if settle < 0:
                 raise InputError(f"--settle must be >= 0, got {settle!r}", key="--settle")
@@ -376,6 +375,90 @@ def validate_cmd(run_dir, measured, out, as_json, plot):
                             f"{'inside' if m['inside_measured_range'] else 'NOT inside'}, "
                             f"covers {m['measured_range_covered']:.0%} of the measured range")
                 click.echo(f"{pct} {duration} s: {text}", err=True)
+
+
+@main.command("close-loop")
+@click.argument("params_file", metavar="PARAMS", type=click.Path(path_type=Path))
+@click.option("--measured", required=True, type=click.Path(path_type=Path),
+              help="Measured box deformations: per fruit, or the paper's range summary.")
+@click.option("--scene", "scene_file", type=click.Path(path_type=Path),
+              help="Scene file (default: the shipped data/scenes/pinto2018.yaml).")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), default="close-loop",
+              show_default=True, help="Folder for the report, the figure and the runs.")
+@click.option("--calibrate-on", help="Durations [s] the added effect is fitted on, e.g. "
+              "3600,5400 (default: all but the longest; the rest are predicted).")
+@click.option("--material", type=click.Choice(["single", "per-fruit"]),
+              help="One material for all fruits, or per fruit from the creep population "
+                   "(default: the scene file's).")
+@click.option("--diameters", type=click.Choice(["fixed", "sampled"]),
+              help="Fruit diameters (default: the scene file's).")
+@click.option("--before-run", type=click.Path(path_type=Path),
+              help="A simulate-box run folder of the same params and scene to reuse as the "
+                   "before run.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of sampled diameters and per-fruit materials.")
+@click.option("--json", "as_json", is_flag=True, help="Print close_loop.json on stdout.")
+@click.option("--plot", type=click.Path(path_type=Path),
+              help="Also write the figure here (.png, .pdf, .svg).")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_guarded
+def close_loop_cmd(params_file, measured, scene_file, out_dir, calibrate_on, material,
+                   diameters, before_run, seed, as_json, plot, quiet):
+    """Residual of the box model against measurements -> the effect it lacks -> add it,
+    rerun, report the error before and after."""
+    from peachcal import export, plotting
+    from peachcal.close_loop import close_loop
+    from peachcal.demo import shipped_data_dir
+    from peachcal.simulate import load_scene
+    from peachcal.validate import read_measured
+
+    plot = _check_output(plot, figure=True, option="--plot")
+    params = export.load_params(params_file)
+    config = load_scene(scene_file or shipped_data_dir() / "scenes" / "pinto2018.yaml")
+    if material:
+        config.material = material
+    if diameters:
+        config.diameters = diameters
+    durations = None
+    if calibrate_on:
+        durations = _seconds_list(calibrate_on, "--calibrate-on")
+    read_measured(measured)  # bad input fails here, before any run
+    bar = None
+    if not (quiet or as_json) and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(unit="sim-s", file=sys.stderr, dynamic_ncols=True, leave=False,
+                   bar_format="{desc} {l_bar}{bar}| {n:.0f}/{total:.0f} sim-s "
+                              "[{elapsed}<{remaining}]")
+
+    def progress(label, t, total):
+        if bar is not None:
+            if bar.desc != label:
+                bar.reset(total=total)
+                bar.set_description_str(label)
+            bar.update(t - bar.n)
+
+    try:
+        doc = close_loop(params, measured, config, out_dir, seed=seed, calibrate_on=durations,
+                         before_run=before_run, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    if plot is not None:
+        export.write_atomic(plot, plotting.figure_bytes(plotting.close_loop_figure(doc), plot))
+    export.emit(doc, as_json=as_json, stream=sys.stdout)
+    if not as_json:
+        effect = doc["effect"]
+        click.echo(f"close-loop: effect {', '.join(effect['effects']) or 'none'}"
+                   + (f" (ambiguous with {', '.join(effect['ambiguous_with'])})"
+                      if effect["ambiguous_with"] else ""), err=True)
+        for label, entry in (("before", doc["before"]), ("after", doc["after"])):
+            if entry:
+                parts = [f"{part} mean |error| {entry[part]['mean_abs_error_mm']:.3f} mm"
+                         for part in ("calibration", "held_out") if entry.get(part)]
+                click.echo(f"  {label}: {', '.join(parts)}", err=True)
+        click.echo(f"close-loop: wrote {out_dir}/close_loop.md, close_loop.json, "
+                   "close_loop.png, params_closed.yaml, runs/", err=True)
 
 
 @main.command("demo")

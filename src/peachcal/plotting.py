@@ -202,3 +202,52 @@ def validation_figure(doc):
                 ax.set_ylabel("deformation [mm]", fontsize=8)
     axes[0][0].legend(fontsize=7)
     return fig
+
+
+def close_loop_figure(doc):
+    """Per contact point: the measured spread against duration (bars: min-max; dots:
+    mean or range midpoint) and each model's mean (lines) and min-max (bands); the
+    held-out durations shaded."""
+    from peachcal.close_loop import MODEL_LABELS
+
+    rows = doc["comparison"]
+    pcts = [p for p in ("PCT1", "PCT2", "PCT3") if any(r["pct"] == p for r in rows)]
+    fig = _figure(figsize=(3.6 * len(pcts), 3.6))
+    axes = fig.subplots(1, len(pcts), squeeze=False, sharey=True)[0]
+    names = [n for n in ("paper_comparison", "before", "flow_creep", "flow_probe", "after")
+             if any(n in r for r in rows)]
+    styles = {"paper_comparison": ("tab:gray", "--"), "before": ("tab:blue", ":"),
+              "flow_creep": ("tab:green", "-."), "flow_probe": ("tab:green", "-."),
+              "after": ("tab:red", "-")}
+    for ax, pct in zip(axes, pcts, strict=True):
+        sel = sorted((r for r in rows if r["pct"] == pct), key=lambda r: r["duration_s"])
+        minutes = [r["duration_s"] / 60 for r in sel]
+        for r, x in zip(sel, minutes, strict=True):
+            m = r["measured"]
+            ax.plot([x, x], [m["min_mm"], m["max_mm"]], "k-", lw=5, alpha=0.25)
+            ax.plot([x], [m["mean_mm"]], "ko", ms=5)
+            if r["role"] == "held-out":
+                ax.axvspan(x - 7, x + 7, color="gold", alpha=0.2, lw=0)
+        for name in names:
+            color, style = styles[name]
+            pts = [(x, r[name]) for r, x in zip(sel, minutes, strict=True) if name in r]
+            if not pts:
+                continue
+            xs = [p[0] for p in pts]
+            ax.plot(xs, [p[1]["mean_mm"] for p in pts], style, color=color, marker="s",
+                    ms=3, label=MODEL_LABELS.get(name, name))
+            ax.fill_between(xs, [p[1]["min_mm"] for p in pts], [p[1]["max_mm"] for p in pts],
+                            color=color, alpha=0.12, lw=0)
+        ax.set_title(pct)
+        ax.set_xlabel("test duration [min]")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("deformation [mm]")
+    axes[0].plot([], [], "k-", lw=5, alpha=0.25, label="measured (min-max, mean)")
+    if doc["held_out_s"]:
+        axes[0].fill_between([], [], [], color="gold", alpha=0.2, label="held out")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", ncol=3, fontsize=7,
+               frameon=False)
+    fig.subplots_adjust(bottom=0.3, top=0.86, wspace=0.08)
+    fig.suptitle(f"close-loop: {', '.join(doc['effect']['effects']) or 'no effect'}",
+                 fontsize=9)
+    return fig

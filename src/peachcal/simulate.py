@@ -185,7 +185,8 @@ def read_acceleration_trace(path):
 @dataclass
 class FruitTable:
     """Per fruit: layer (1 bottom), row, col, position (1-12 row by row), diameter [m],
-    kn [N/m], cn [N s/m], and the index of the fruit below (-1 on the bottom)."""
+    kn [N/m], cn [N s/m], c_flow [N s/m] (0: no flow), and the index of the fruit below
+    (-1 on the bottom)."""
 
     layer: np.ndarray
     row: np.ndarray
@@ -194,6 +195,7 @@ class FruitTable:
     diameter: np.ndarray
     kn: np.ndarray
     cn: np.ndarray
+    c_flow: np.ndarray
     below: np.ndarray
 
     def frame(self):
@@ -274,15 +276,18 @@ def build_box(config, params, seed=0, vibrating=True):
                   sphere_material=np.arange(1, n + 1), walls=walls, gravity=(0.0, 0.0, -G))
     table = FruitTable(layer=layer, row=row, col=col, position=position, diameter=diameters,
                        kn=np.array([f.kn for f in fruits]), cn=np.array([f.cn for f in fruits]),
-                       below=below)
+                       c_flow=np.array([f.c_flow for f in fruits]), below=below)
     return scene, table
 
 
 def _share(k_self, k_other):
     """Share of a contact's overlap taken by the body of stiffness k_self (series springs;
-    a zero stiffness is rigid)."""
+    a zero stiffness is rigid). The same rule with the flow viscosities splits the
+    irrecoverable overlap (a zero c_flow does not flow)."""
     if k_other == 0:
         return 1.0
+    if k_self == 0:
+        return 0.0
     return (1 / k_self) / (1 / k_self + 1 / k_other)
 
 
@@ -295,21 +300,28 @@ def deformations(packed, table, config, snapshot):
         base = {"snapshot_s": snapshot, "fruit_id": i + 1, "layer": int(table.layer[i]),
                 "row": int(table.row[i]), "col": int(table.col[i])}
         contacts = []
+        kn, c_flow = table.kn, table.c_flow
         if table.below[i] < 0:
             slot = packed.slot_of(i, 0, wall=True)
-            contacts.append(("PCT1", slot, _share(table.kn[i], wall_kn)))
+            # the wood has no flow dashpot: the fruit takes all of the bottom's flow
+            contacts.append(("PCT1", slot, _share(kn[i], wall_kn), 1.0))
             if i in above:
                 j = above[i]
-                contacts.append(("PCT2", packed.slot_of(i, j), _share(table.kn[i], table.kn[j])))
+                contacts.append(("PCT2", packed.slot_of(i, j), _share(kn[i], kn[j]),
+                                 _share(c_flow[i], c_flow[j])))
         else:
             j = int(table.below[i])
-            contacts.append(("PCT3", packed.slot_of(i, j), _share(table.kn[i], table.kn[j])))
-        for pct, slot, share in contacts:
+            contacts.append(("PCT3", packed.slot_of(i, j), _share(kn[i], kn[j]),
+                             _share(c_flow[i], c_flow[j])))
+        for pct, slot, share, flow_share in contacts:
             a, b, wall = int(packed.slot_a[slot]), int(packed.slot_b[slot]), \
                 bool(packed.slot_wall[slot])
             overlap = max(packed.overlap(a, b, wall), 0.0)
-            rows.append({**base, "pct": pct, "deformation_mm": overlap * share * 1e3,
-                         "permanent_mm": float(packed.dflow[slot]) * share * 1e3})
+            flow = min(float(packed.dflow[slot]), overlap)
+            # the elastic part splits by compliance, the flow by flow viscosity
+            deformation = (overlap - flow) * share + flow * flow_share
+            rows.append({**base, "pct": pct, "deformation_mm": deformation * 1e3,
+                         "permanent_mm": flow * flow_share * 1e3})
     return rows
 
 
@@ -424,8 +436,8 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
                   "n": len(table.layer)},
         "permanent_note": ("zero: a Kelvin-Voigt contact recovers fully when unloaded"
                            if not _has_flow(params) else
-                           "the flow dashpot's irrecoverable overlap, split like the "
-                           "deformation"),
+                           "the flow dashpot's irrecoverable overlap, split between the "
+                           "two bodies by their flow viscosities (the wood does not flow)"),
         "snapshots": _summary_stats(frame),
         "assumptions": config.assumptions,
     }

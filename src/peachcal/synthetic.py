@@ -11,8 +11,8 @@ from peachcal.models.creep import CREEP_MODELS, creep_response
 from peachcal.records import CreepTest, FrictionTest
 from peachcal.units import G0
 
-__all__ = ["creep_test", "friction_test", "load_history", "write_creep_csv",
-           "write_friction_csv"]
+__all__ = ["box_measurements", "creep_test", "friction_test", "load_history",
+           "write_box_csv", "write_creep_csv", "write_friction_csv"]
 
 #: the paper's creep test (Pinto & Ferraz 2018): 2.5 N on a 12 x 10 mm cylinder
 PAPER_FORCE = 2.5
@@ -127,3 +127,61 @@ def write_friction_csv(path, test, *, metadata=None, container_mass=0.0, tare=0.
     trials = np.arange(1, len(test.normal) + 1)
     _write(path, meta, ["trial", "normal_mass_kg", "hanging_mass_kg"],
            [trials, test.normal / G0, hanging], ["%d", "%.4f", "%.4f"])
+
+
+def box_measurements(params, config, *, c_flow=None, measured_after_s=86400.0, noise=0.05,
+                     replicates=3, offset=0.0, seed=0, run_dir=None, noise_seed=None):
+    """Per-fruit box deformations [mm] of known truth: a DEM box run of ``params`` (with a
+    flow dashpot ``c_flow`` [N s/m] on every fruit when given) on the scene ``config``,
+    seen ``measured_after_s`` after the test (0: under load), plus a constant ``offset``
+    [mm] on every fruit (a disturbance outside the box catalogue) and white
+    measurement noise of sd ``noise`` [mm] on each of ``replicates`` measurements.
+
+    ``seed`` seeds the scene (sampled diameters, per-fruit materials), ``noise_seed``
+    (default: seed) the noise. Returns (DataFrame in the per-fruit format of
+    validate.read_measured, the run folder). The effect is in the numbers only."""
+    import copy
+    import tempfile
+
+    from peachcal.close_loop import observable
+    from peachcal.simulate import run_box
+
+    truth = copy.deepcopy(params)
+    if c_flow:
+        truth["dem"]["c_flow"] = {"value": float(c_flow), "stderr": None, "unit": "N s/m"}
+    run_dir = Path(run_dir or tempfile.mkdtemp(prefix="peachcal-box-truth-"))
+    run_box(truth, config, run_dir, seed=seed, figures=False)
+    seen = observable(run_dir, truth, measured_after_s)
+    seen = seen.assign(position=(seen.row - 1) * seen.col.max() + seen.col)
+    return noisy_box_measurements(seen, noise=noise, replicates=replicates, offset=offset,
+                                  seed=seed if noise_seed is None else noise_seed), run_dir
+
+
+def noisy_box_measurements(seen, *, noise=0.05, replicates=3, offset=0.0, seed=0):
+    """Replicated noisy measurements of an observable frame (close_loop.observable with a
+    ``position`` column); negative readings are clipped at 0, as a gauge reads."""
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    frames = []
+    for replicate in range(1, replicates + 1):
+        values = seen.deformation_mm.to_numpy() + offset + rng.normal(0.0, noise, len(seen))
+        frames.append(pd.DataFrame({
+            "duration_s": seen.snapshot_s.to_numpy(), "pct": seen.pct.to_numpy(),
+            "layer": seen.layer.to_numpy(), "position": seen.position.to_numpy(),
+            "replicate": replicate, "deformation_mm": np.clip(values, 0.0, None)}))
+    return pd.concat(frames, ignore_index=True)
+
+
+def write_box_csv(path, frame, *, measured_after_s=86400.0, metadata=None):
+    """Write per-fruit box measurements (``duration_s, pct, layer, position, replicate,
+    deformation_mm``) with ``# measured_after_s`` and the given metadata."""
+    path = Path(path)
+    meta = {"source": "synthetic", **(metadata or {}), "measured_after_s": f"{measured_after_s:g}"}
+    lines = [f"# {key}: {value}" for key, value in meta.items()]
+    lines.append("duration_s,pct,layer,position,replicate,deformation_mm")
+    for row in frame.itertuples(index=False):
+        lines.append(f"{row.duration_s:g},{row.pct},{row.layer:d},{row.position:d},"
+                     f"{row.replicate:d},{round(row.deformation_mm, 4) + 0.0:.4f}")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path

@@ -34,10 +34,15 @@ TOLERANCE_MM = 0.2
 PER_FRUIT_COLUMNS = ("duration_s", "pct", "layer", "position", "deformation_mm")
 RANGE_COLUMNS = ("duration_s", "pct", "exp_min_mm", "exp_max_mm")
 OPTIONAL_COLUMNS = ("replicate", "sim_min_mm", "sim_max_mm")
+#: metadata read as numbers: the time between the end of the test and the measurement
+#: (0 or absent: measured under load, at the end of the test)
+NUMERIC_METADATA = ("measured_after_s",)
 
 
 def read_measured(path):
-    """(kind, DataFrame) of a measured box file: kind "per-fruit" or "ranges".
+    """(kind, DataFrame) of a measured box file: kind "per-fruit" or "ranges"; the
+    ``# key: value`` metadata in ``frame.attrs["metadata"]`` (``measured_after_s``, the
+    time from the end of the test to the measurement, as a number).
 
     Deformations stay in mm here, as the paper and deformations.csv report them
     (the column names say so)."""
@@ -46,6 +51,21 @@ def read_measured(path):
     from peachcal.load import _read_text
 
     path, _, text = _read_text(path)
+    metadata = {}
+    for i, line in enumerate(text.splitlines()):
+        stripped = line.strip()
+        if stripped.startswith("#") and ":" in stripped:
+            key, value = (part.strip() for part in stripped[1:].split(":", 1))
+            metadata[key] = value
+            if key in NUMERIC_METADATA:
+                try:
+                    number = float(value)
+                except ValueError:
+                    number = float("nan")
+                if not (np.isfinite(number) and number >= 0):
+                    raise InputError(f"metadata value {value!r} is not a number >= 0",
+                                     file=path, row=i + 1, key=key)
+                metadata[key] = number
     lines = [(i + 1, line) for i, line in enumerate(text.splitlines())
              if line.strip() and not line.lstrip().startswith("#")]
     if not lines:
@@ -86,7 +106,9 @@ def read_measured(path):
                                      row=line_no, key=name)
             record[name] = value
         records.append(record)
-    return kind, pd.DataFrame(records)
+    frame = pd.DataFrame(records)
+    frame.attrs["metadata"] = metadata
+    return kind, frame
 
 
 def read_run(run_dir):
