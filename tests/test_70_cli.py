@@ -105,9 +105,15 @@ def test_demo_writes_its_folder(tmp_path):
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
-    assert names == ["box_run", "creep_fit.png", "dem_calibration.png", "friction_fit.png",
-                     "params.yaml", "report.md", "validation.png", "validation.yaml"]
+    assert names == ["box_run", "close_loop", "creep_fit.png", "dem_calibration.png",
+                     "friction_fit.png", "params.yaml", "report.md", "validation.png",
+                     "validation.yaml"]
+    loop = summary["close_loop"]
+    assert loop["effects"] == ["viscous-flow"]
+    assert loop["after"]["calibration"]["mean_abs_error_mm"] < \
+        loop["before"]["calibration"]["mean_abs_error_mm"]
     assert summary["calibration"]["converged"]
     assert sorted(summary["creep"]["structured_specimens"]) == ["S03", "S05", "S07"]
     report = (tmp_path / "demo" / "report.md").read_text()
     assert "synthetic" in report and "| S01 |" in report
+    assert "## Close the loop" in report and "close_loop/close_loop.png" in report

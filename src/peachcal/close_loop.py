@@ -233,14 +233,16 @@ def creep_flow_viscosity(params):
         factor = float(dem["kn"]["value"]) / float(creep["parameters"]["k"]["value"])
     except (KeyError, TypeError, ZeroDivisionError):
         return None, "no creep k and DEM kn to map the creep fit onto the contact"
-    n = len(creep.get("specimens") or [])
+    # one specimen: the document is the specimen's own entry
+    specimens = creep.get("specimens") or [creep]
+    n = len(specimens)
     if "b_flow" in (creep.get("parameters") or {}):
         # the population was fitted with the Burgers model
         b_flow = float(creep["parameters"]["b_flow"]["value"])
         source = "the population fit"
     else:
         flows, names = [], []
-        for spec in creep.get("specimens") or []:
+        for spec in specimens:
             diag = spec.get("diagnosis") or {}
             added = (diag.get("added_parameters") or {}).get("b_flow")
             if "viscous-flow" in (diag.get("effects") or []) and added:
@@ -598,7 +600,10 @@ def report(doc):
         lines.append(f"| {row['pct']} | {row['duration_s']:g} | {row['role']} | "
                      f"{m['mean_mm']:.2f} [{m['min_mm']:.2f}–{m['max_mm']:.2f}] | "
                      + " | ".join(cells) + " |")
-    lines += ["", "Summary (mean |error|, RMSE, share of points within 0.2 mm):", "",
+    ranges = doc["kind"] == "ranges"
+    lines += ["", "Summary (mean |error|, RMSE, share of points within 0.2 mm"
+              + (", mean overlap of the simulated and measured ranges" if ranges else "")
+              + "):", "",
               "| model | calibration durations | held-out durations |", "|---|---|---|"]
     for n in names:
         entry = doc["after"] if n == "after" else doc.get(n)
@@ -609,12 +614,17 @@ def report(doc):
             s = entry.get(part)
             cells.append("–" if not s else
                          f"{s['mean_abs_error_mm']:.3f} / {s['rmse_mm']:.3f} mm / "
-                         f"{s['share_within_0.2mm']:.0%}")
+                         f"{s['share_within_0.2mm']:.0%}"
+                         + (f" / {s['mean_range_overlap']:.0%}" if ranges else ""))
         lines.append(f"| {MODEL_LABELS.get(n, n)} | {cells[0]} | {cells[1]} |")
     if doc.get("after"):
         rem = doc["after"]["remaining"]
-        lines += ["", f"What the after-residual still shows: "
-                  f"{', '.join(rem['effects']) or 'nothing'}.", ""]
+        growth = rem.get("growth") or {}
+        lines += ["", "What the after-residual still shows: "
+                  + (", ".join(rem["effects"]) if rem["effects"] else
+                     "no effect the data establish (growth p = "
+                     f"{_fmt(growth.get('p_growth'), '.2g')}, residual against zero p = "
+                     f"{_fmt(growth.get('p_nonzero'), '.2g')})") + ":", ""]
         lines += [f"- {e}" for e in rem["evidence"]]
     lines += ["", "![close the loop](close_loop.png)", ""]
     return "\n".join(lines)

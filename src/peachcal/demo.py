@@ -1,11 +1,12 @@
-"""``peachcal demo``: the pipeline as far as it exists, on the shipped data, into one
-folder with params.yaml, figures and report.md.
+"""``peachcal demo``: the whole pipeline on the shipped data, into one folder with
+params.yaml, figures and report.md.
 
-Today that is: every shipped creep specimen fitted with the paper's KV model, the
-shear-box friction fit, the DEM creep test calibrated against the population fit,
-one params.yaml, the 7200 s box run and its validation against the paper's
-ranges, and a report that says which fits leave a structured residual (the later
-diagnosis explains those).
+Every shipped creep specimen fitted with the paper's KV model and its residual
+diagnosed, the shear-box friction fit, the DEM creep test calibrated against the
+population fit, one params.yaml, the 7200 s box run with snapshots and its
+validation against the paper's ranges, and the close-loop on the paper's
+measurement (close_loop/: the residual traced to viscous flow, the flow added,
+calibrated on 60 and 90 min and checked on 120 min).
 """
 
 from importlib import resources
@@ -13,6 +14,8 @@ from pathlib import Path
 
 from peachcal import __version__, export, plotting
 from peachcal.calibrate import calibrate_dem
+from peachcal.close_loop import close_loop
+from peachcal.close_loop import report as loop_report
 from peachcal.diagnose import diagnose_creep
 from peachcal.errors import InputError
 from peachcal.fit import fit_creep, fit_friction
@@ -88,6 +91,10 @@ def run_demo(out_dir, data_dir=None):
                                                     "validation.png")
     files["validation.yaml"] = export.dump_yaml(validation)
     files["report.md"] += box_report(box, validation)
+    # close the loop on the paper's measurement, reusing the box run as the before run
+    loop = close_loop(params, data / "box" / "pinto2018_ranges.csv", config,
+                      out_dir / "close_loop", seed=2018, before_run=out_dir / "box_run")
+    files["report.md"] += close_loop_report(loop)
     # a fresh document each run: the demo never merges into an older one
     files = {"params.yaml": export.dump_yaml(export.merge_params(None, params)), **files}
     for name, payload in files.items():
@@ -100,7 +107,13 @@ def run_demo(out_dir, data_dir=None):
             "calibration": {k: params["calibration"][k] for k in
                             ("iterations", "rmse_rel_initial", "rmse_rel", "converged")},
             "box": {"wall_time_s": box["wall_time_s"], "steps": box["steps"],
-                    "snapshots": box["snapshots"]}}
+                    "snapshots": box["snapshots"]},
+            "close_loop": {"effects": loop["effect"]["effects"],
+                           "c_flow": loop["effect"].get("added", {}).get("c_flow"),
+                           "before": {k: loop["before"][k] for k in ("calibration", "held_out")},
+                           "after": None if loop["after"] is None else
+                           {k: loop["after"][k] for k in ("calibration", "held_out")},
+                           "wall_time_s": loop["wall_time_s"]}}
 
 
 def _effects(diagnosis):
@@ -141,6 +154,20 @@ def box_report(box, validation):
         "",
     ]
     return "\n".join(lines)
+
+
+def close_loop_report(loop):
+    """The close-loop section of report.md: close_loop/close_loop.md one level down."""
+    text = loop_report(loop).replace("](close_loop.png)", "](close_loop/close_loop.png)")
+    body = text.split("\n", 1)[1]
+    return "\n".join([
+        "## Close the loop on the paper's measurement",
+        "",
+        "The box run above is the before run; the measurement was taken 24 h after the "
+        "test (`data/box/pinto2018_ranges.csv`), so what it shows is what did not recover. "
+        "Details, the runs and `params_closed.yaml` (the model with the added effect) are "
+        "in `close_loop/`.",
+        body.replace("\n## ", "\n### ")])
 
 
 def _pm(p, fmt=".4g"):
