@@ -18,8 +18,7 @@ from peachcal.errors import InputError
 from peachcal.export import creep_document, dem_sections
 from peachcal.fit import fit_creep
 from peachcal.simulate import load_scene, run_box
-from peachcal.synthetic import box_measurements, creep_test, noisy_box_measurements, \
-    write_box_csv
+from peachcal.synthetic import box_measurements, creep_test, noisy_box_measurements, write_box_csv
 from peachcal.validate import read_measured
 
 TRUE_C_FLOW = 5e6  # N s/m: about 0.5 mm of permanent dent at PCT1 after 1200 s
@@ -82,8 +81,8 @@ def test_flow_measured_after_24h_is_named_fitted_and_predicts_the_held_out(
 
 
 def test_flow_measured_under_load_is_ambiguous_with_a_slow_element(tmp_path, params, config):
-    frame, run = box_measurements(params, config, c_flow=TRUE_C_FLOW, measured_after_s=0.0,
-                                  noise=0.03, seed=3)
+    frame, _ = box_measurements(params, config, c_flow=TRUE_C_FLOW, measured_after_s=0.0,
+                                noise=0.03, seed=3)
     kv_dir = tmp_path / "kv"
     run_box(params, config, kv_dir, seed=3, figures=False)
     result = trace("per-fruit", frame, observable(kv_dir, params, 0.0), measured_after_s=0.0)

@@ -154,7 +154,7 @@ def _growth(points, column):
         p_structure = 0.0 if rss0 > 0 else 1.0
     return {"slope_mm_per_h": slope, "stderr_mm_per_h": se, "p_growth": p_growth,
             "growth_over_durations_mm": slope * float(np.ptp(hours)),
-            "p_nonzero": p_structure, "n": int(len(y)), "dof": int(fit.df_resid)}
+            "p_nonzero": p_structure, "n": len(y), "dof": int(fit.df_resid)}
 
 
 def trace(kind, measured, predicted, *, measured_after_s=0.0, retardation_s=None):
@@ -192,8 +192,9 @@ def trace(kind, measured, predicted, *, measured_after_s=0.0, retardation_s=None
     if irrecoverable:
         remaining = float(predicted.deformation_mm.mean())
         evidence.append(
-            f"measured {measured_after_s:g} s after the test, {measured_after_s / retardation_s:.0f}"
-            f" retardation times: only irrecoverable deformation is left "
+            f"measured {measured_after_s:g} s after the test, "
+            f"{measured_after_s / retardation_s:.0f} retardation times: only irrecoverable "
+            "deformation is left "
             f"(the model leaves {remaining:.3f} mm on average; measured "
             f"{table.measured_mm.mean():.3f} mm)")
     if grows and not model_grows:
@@ -270,7 +271,7 @@ def _fit_scale(before, probe, kind, measured, durations):
     b = residual_table(kind, measured, before)
     p = residual_table(kind, measured, probe)
     keys = ["duration_s", "pct"] + (["layer", "position"] if kind == "per-fruit" else [])
-    m = b.merge(p[keys + ["predicted_mm"]], on=keys, suffixes=("_before", "_probe"))
+    m = b.merge(p[[*keys, "predicted_mm"]], on=keys, suffixes=("_before", "_probe"))
     m = m[m.duration_s.isin(durations)]
     delta = (m.predicted_mm_probe - m.predicted_mm_before).to_numpy()
     target = (m.measured_mm - m.predicted_mm_before).to_numpy()
