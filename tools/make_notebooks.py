@@ -241,6 +241,115 @@ pd.DataFrame({pct: {k: v for k, v in per["3600"].items()}
 ]
 
 
+CLOSE_THE_LOOP = [
+    ("md", """# 04 — Close the loop: residual → effect → add it → error before and after
+
+At every level of the pipeline the residual of the model against the measurement
+is tested for structure, traced to an effect of the catalogue (DESIGN.md §4) the
+model lacks, the effect is added, and the error is reported before and after. The
+shipped lab files are **synthetic** (`tools/make_data.py`, seed 2018); the box
+measurement is the paper's own (ranges, 24 h after the test)."""),
+    ("code", """import tempfile
+import warnings
+from pathlib import Path
+
+import pandas as pd
+
+from peachcal import plotting
+from peachcal.close_loop import close_loop
+from peachcal.demo import LabPipeline
+from peachcal.diagnose import flow_detection_power
+from peachcal.simulate import load_scene
+
+warnings.simplefilter("ignore")
+lab = LabPipeline()  # KV fits + diagnosis, friction, DEM calibration on the shipped data
+data, params = lab.data, lab.params"""),
+    ("md", """## Creep level: which effect does each specimen carry?
+
+None of the files declares an effect. The diagnosis fits each catalogue effect as
+an augmented model and names it when the BIC drops by 10 or more and the residual
+turns white; `ambiguous_with` lists what the data cannot separate (a step test
+without a recovery segment cannot tell flow from sensor drift)."""),
+    ("code", """pd.DataFrame([{
+    "specimen": f.test.sample_id,
+    "effects": ", ".join(f.diagnosis["effects"]) or "-",
+    "ambiguous with": ", ".join(f.diagnosis["ambiguous_with"]) or "-",
+    "RMSE before [µm]": f.diagnosis["before"]["rmse"] * 1e6,
+    "RMSE after [µm]": f.diagnosis["after"]["rmse"] * 1e6,
+} for f in lab.creep_fits]).round(2)"""),
+    ("md", """### How long must a creep test be to see a flow?
+
+Burgers specimens with the paper's k and b, 2 µm noise, 10 Hz, a step load
+without recovery; the flow size is the flow over 300 s as a share of F/k. Share of
+5 seeded replicates in which viscous-flow is named (`benchmarks/bench_detection.py`
+prints the full grid with 20 replicates and a second noise level). Below about two
+retardation times (~75 s) the flow hides in the unfinished KV creep."""),
+    ("code", """power = flow_detection_power([0.005, 0.01, 0.02, 0.04], [100, 200, 300, 600], [2e-6],
+                             replicates=5)
+power.pivot(index="flow_share", columns="duration_s", values="named")"""),
+    ("md", """## Box level: the paper's measurement
+
+The paper's measured deformations grow with test duration and were taken 24 h
+after the test, while its KV simulation gives the same values at every duration
+and would recover within minutes. `close_loop` runs the calibrated KV box (the
+paper's scene, one material), computes the residual per PCT and duration against
+the range midpoints, traces it, adds a flow dashpot, fits its viscosity on 60 and
+90 min and predicts 120 min out of sample (three box runs of 7500 s, about a
+minute)."""),
+    ("code", """config = load_scene(data / "scenes" / "pinto2018.yaml")
+out = Path(tempfile.mkdtemp()) / "close_loop"
+doc = close_loop(params, data / "box" / "pinto2018_ranges.csv", config, out, seed=2018)
+print("effect:", doc["effect"]["effects"])
+for line in doc["effect"]["evidence"]:
+    print(" -", line)
+c = doc["effect"]["added"]["c_flow"]
+print(f"c_flow = {c['value']:.3g} ± {c['stderr']:.2g} N s/m; from the creep data "
+      f"{c['from_creep']['value']:.3g} N s/m ({c['creep_note']})")"""),
+    ("code", """rows = []
+for r in doc["comparison"]:
+    row = {"PCT": r["pct"], "duration [s]": r["duration_s"], "role": r["role"],
+           "measured mid [mm]": r["measured"]["mean_mm"]}
+    for name in ("paper_comparison", "before", "flow_creep", "after"):
+        row[f"{name} error [mm]"] = r[name]["error_mm"]
+    rows.append(row)
+pd.DataFrame(rows).round(2)"""),
+    ("code", """pd.DataFrame({name: {f"{part} mean |error| [mm]": (doc["after"] if name == "after"
+                                                   else doc[name])[part]["mean_abs_error_mm"]
+                      for part in ("calibration", "held_out")}
+              for name in ("paper_comparison", "before", "flow_creep", "after")}).T.round(3)"""),
+    ("code", "plotting.close_loop_figure(doc)"),
+    ("md", """Read honestly: like for like (what remains 24 h later) the KV contact leaves
+nothing and misses by the whole measurement; the flow dashpot fitted on 60 and
+90 min brings the mean error from about 1.0 mm to 0.4 mm at 120 min. Against the
+paper's own comparison (KV under load, which is not what was measured) it is no
+better at 120 min: the model's PCT1 : PCT2 ratio is 2 : 1 (twice the load), the
+measured one about 1 : 1, and a linear flow grows faster from 90 to 120 min at
+PCT1 than the measurement. That remaining PCT pattern is not significant with
+nine range midpoints, and no catalogue effect is named for it. The flow predicted
+from the creep data alone (S05, every fruit given its flow) fits PCT2 and PCT3 to
+within 0.1 mm and overshoots PCT1."""),
+    ("md", """## Box data with an undeclared effect: does the loop find it?
+
+A small box (2 × 2 columns, 600/900/1200 s) with a flow dashpot of known viscosity
+on every fruit, measured 24 h later with 0.03 mm gauge noise in triplicate
+(`peachcal.synthetic.box_measurements`): the file says nothing about flow."""),
+    ("code", """from peachcal.synthetic import box_measurements, write_box_csv
+
+small = load_scene(data / "scenes" / "pinto2018.yaml")
+small.columns = small.rows = 2
+small.snapshots, small.settle, small.checkpoint_every = [600.0, 900.0, 1200.0], 100.0, 600.0
+frame, _ = box_measurements(params, small, c_flow=5e6, noise=0.03, seed=3)
+path = write_box_csv(out.parent / "synthetic_flow.csv", frame,
+                     metadata={"generator": "peachcal.synthetic.box_measurements", "seed": 3})
+test = close_loop(params, path, small, out.parent / "synthetic", seed=3)
+c = test["effect"]["added"]["c_flow"]
+print("effect:", test["effect"]["effects"], f"c_flow {c['value']:.4g} ± {c['stderr']:.2g} "
+      "(truth 5e6)")
+pd.DataFrame({k: {p: test[k][p]["rmse_mm"] for p in ("calibration", "held_out")}
+              for k in ("before", "after")}).round(3)"""),
+]
+
+
 def build(cells):
     nb = nbf.v4.new_notebook()
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
@@ -256,6 +365,7 @@ if __name__ == "__main__":
     ROOT.mkdir(exist_ok=True)
     for name, cells in (("01_lab_fits.ipynb", LAB_FITS),
                         ("02_dem_calibration.ipynb", DEM_CALIBRATION),
-                        ("03_box_vibration.ipynb", BOX_VIBRATION)):
+                        ("03_box_vibration.ipynb", BOX_VIBRATION),
+                        ("04_close_the_loop.ipynb", CLOSE_THE_LOOP)):
         nbf.write(build(cells), ROOT / name)
         print(f"wrote {ROOT / name}")
