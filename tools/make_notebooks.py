@@ -284,8 +284,8 @@ without recovery; the flow size is the flow over 300 s as a share of F/k. Share 
 5 seeded replicates in which viscous-flow is named (`benchmarks/bench_detection.py`
 prints the full grid with 20 replicates and a second noise level). Below about two
 retardation times (~75 s) the flow hides in the unfinished KV creep."""),
-    ("code", """power = flow_detection_power([0.005, 0.01, 0.02, 0.04], [100, 200, 300, 600], [2e-6],
-                             replicates=5)
+    ("code", """power = flow_detection_power([0.005, 0.01, 0.02, 0.04], [100, 200, 300, 600],
+                             [2e-6], replicates=5)
 power.pivot(index="flow_share", columns="duration_s", values="named")"""),
     ("md", """## Box level: the paper's measurement
 

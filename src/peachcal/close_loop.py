@@ -370,9 +370,10 @@ def close_loop(params, measured_path, config, out_dir, *, seed=0, calibrate_on=N
         shutil.rmtree(work)
     work.mkdir(parents=True)
     try:
-        doc = _loop(params, kind, measured, measured_path, after_s, config, work, seed=seed,
-                    durations=durations, calibrate_on=calibrate_on, held_out=held_out,
-                    before_run=before_run, progress=progress, dt=dt, run_box=run_box)
+        doc = _with_metrics(_loop(
+            params, kind, measured, measured_path, after_s, config, work, seed=seed,
+            durations=durations, calibrate_on=calibrate_on, held_out=held_out,
+            before_run=before_run, progress=progress, dt=dt, run_box=run_box))
         doc["wall_time_s"] = wallclock.perf_counter() - start
         export.write_atomic(work / "close_loop.json", _json(doc))
         export.write_atomic(work / "close_loop.md", report(doc))
@@ -509,6 +510,13 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
     models.update({probe_name: probe, "after": after})
     doc["comparison"] = _comparison(kind, measured, models, calibrate_on)
     doc["params_closed"] = closed
+    return doc
+
+
+def _with_metrics(doc):
+    """DESIGN.md §3: ``metrics`` per PCT and duration at the top: the after model's, or
+    the before model's when nothing was added."""
+    doc["metrics"] = (doc["after"] or doc["before"])["metrics"]
     return doc
 
 

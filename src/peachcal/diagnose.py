@@ -206,7 +206,6 @@ def flow_detection_power(flow_shares, durations, noises, *, replicates=20, rate=
     flow_share, duration_s, noise_m, flow_at_end_m, named (share of replicates with
     viscous-flow named), named_or_ambiguous, other (another effect or unexplained
     named), replicates."""
-    import numpy as np
     import pandas as pd
 
     from peachcal.synthetic import creep_test
