@@ -192,3 +192,43 @@ def test_close_loop_command(tmp_path, params, config):
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--calibrate-on" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "cl2").exists()
+
+
+def test_a_model_with_too_little_flow_is_refitted(tmp_path, params, config):
+    """params with a flow dashpot already (c_flow = 2x the truth): the residual still
+    grows, viscous-flow is named again and c_flow refitted to the truth."""
+    path = _measured(tmp_path, params, config, "flow", c_flow=TRUE_C_FLOW, noise=0.03)
+    weak = {**params, "dem": {**params["dem"],
+                              "c_flow": {"value": 2 * TRUE_C_FLOW, "unit": "N s/m"}}}
+    doc = close_loop(weak, path, config, tmp_path / "out", seed=3)
+    assert doc["effect"]["effects"] == ["viscous-flow"]
+    c = doc["effect"]["added"]["c_flow"]
+    assert c["before_c_flow"] == 2 * TRUE_C_FLOW
+    assert abs(c["value"] - TRUE_C_FLOW) < max(3 * c["stderr"], 0.03 * TRUE_C_FLOW)
+
+
+def test_before_runs_and_positions_are_checked_before_any_run(tmp_path, params, config,
+                                                              write):
+    path = _measured(tmp_path, params, config, "flow", c_flow=TRUE_C_FLOW, noise=0.03)
+    run_box(params, config, tmp_path / "out" / "kv", seed=3, figures=False)
+    with pytest.raises(InputError, match="inside --out"):
+        close_loop(params, path, config, tmp_path / "out", before_run=tmp_path / "out" / "kv")
+    with pytest.raises(InputError, match=r"\[seed\]"):
+        close_loop(params, path, config, tmp_path / "other", seed=4,
+                   before_run=tmp_path / "out" / "kv")
+    wrong = write("wrong.csv", "# measured_after_s: 86400\nduration_s,pct,layer,position,"
+                  "deformation_mm\n600,PCT3,1,1,0.2\n900,PCT3,1,1,0.3\n")
+    with pytest.raises(InputError, match="PCT3 at layer 1, position 1 is not a contact"):
+        close_loop(params, wrong, config, tmp_path / "new")
+    assert not (tmp_path / "other").exists() and not (tmp_path / "new").exists()
+
+
+def test_one_duration_cannot_be_tested_for_growth(tmp_path, params, config):
+    config.snapshots = [600.0]
+    frame, _ = box_measurements(params, config, noise=0.03, offset=0.4, seed=3)
+    kv_dir = tmp_path / "kv"
+    run_box(params, config, kv_dir, seed=3, figures=False)
+    result = trace("per-fruit", frame, observable(kv_dir, params, 86400.0),
+                   measured_after_s=86400.0, retardation_s=40.0)
+    assert result["effects"] == ["unexplained"]
+    assert any("cannot be tested" in e for e in result["evidence"])

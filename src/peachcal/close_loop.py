@@ -129,21 +129,21 @@ def residual_table(kind, measured, predicted):
 def _growth(points, column):
     """OLS of ``column`` on duration [h] with one level per PCT: slope [mm/h], its
     stderr, the one-sided p of slope > 0, and the F-test p of the whole model against
-    zero."""
+    zero. With one duration (or too few points for a slope) the slope entries are
+    None and the F-test is that of the PCT levels alone; None when even those leave
+    no degree of freedom."""
     import statsmodels.api as sm
+    from scipy import stats
 
     hours = points.duration_s.to_numpy() / 3600.0
     pcts = sorted(points.pct.unique())
-    design = np.column_stack([(points.pct == p).to_numpy(float) for p in pcts] + [hours])
+    levels = [(points.pct == p).to_numpy(float) for p in pcts]
     y = points[column].to_numpy()
-    if len(y) <= design.shape[1] or np.ptp(hours) == 0:
+    with_slope = np.ptp(hours) > 0 and len(y) > len(levels) + 1
+    design = np.column_stack([*levels, hours] if with_slope else levels)
+    if len(y) <= design.shape[1]:
         return None
     fit = sm.OLS(y, design).fit()
-    slope, se = float(fit.params[-1]), float(fit.bse[-1])
-    t = slope / se if se > 0 else (math.inf if slope > 0 else -math.inf)
-    from scipy import stats
-
-    p_growth = float(stats.t.sf(t, fit.df_resid))
     # the whole model against a zero residual (no intercept in the null)
     rss0, rss1 = float(y @ y), float(fit.ssr)
     k = design.shape[1]
@@ -152,39 +152,55 @@ def _growth(points, column):
         p_structure = float(stats.f.sf(f, k, fit.df_resid))
     else:
         p_structure = 0.0 if rss0 > 0 else 1.0
-    return {"slope_mm_per_h": slope, "stderr_mm_per_h": se, "p_growth": p_growth,
-            "growth_over_durations_mm": slope * float(np.ptp(hours)),
-            "p_nonzero": p_structure, "n": len(y), "dof": int(fit.df_resid)}
+    doc = {"slope_mm_per_h": None, "stderr_mm_per_h": None, "p_growth": None,
+           "growth_over_durations_mm": None, "p_nonzero": p_structure, "n": len(y),
+           "dof": int(fit.df_resid)}
+    if with_slope:
+        slope, se = float(fit.params[-1]), float(fit.bse[-1])
+        t = slope / se if se > 0 else (math.inf if slope > 0 else -math.inf)
+        doc.update(slope_mm_per_h=slope, stderr_mm_per_h=se,
+                   p_growth=float(stats.t.sf(t, fit.df_resid)),
+                   growth_over_durations_mm=slope * float(np.ptp(hours)))
+    return doc
 
 
-def trace(kind, measured, predicted, *, measured_after_s=0.0, retardation_s=None):
+def trace(kind, measured, predicted, *, measured_after_s=0.0, retardation_s=None,
+          model_has_flow=False):
     """The residual of a prediction against the measurement, and the box effect it
-    points to (module docstring, step 2)."""
+    points to (module docstring, step 2). ``model_has_flow``: the predicting model
+    has a flow dashpot already (a growing residual then means too little flow)."""
     table = residual_table(kind, measured, predicted)
+    if table.empty:
+        raise InputError("no measured point matches the simulated fruits and snapshots",
+                         key="position")
     growth = _growth(table, "residual_mm")
     model = _growth(table, "predicted_mm")
     rms = float(np.sqrt(np.mean(table.residual_mm**2)))
-    evidence = []
-    effects, ambiguous = [], []
+    evidence, effects, ambiguous = [], [], []
+    result = {"residual_rms_mm": rms, "growth": growth, "model_growth": model,
+              "points": _points_doc(table)}
     if growth is None:
-        return {"effects": [], "ambiguous_with": [], "evidence": [
-            "one duration only: growth with duration cannot be tested"],
-            "residual_rms_mm": rms, "growth": None, "model_growth": model,
-            "points": _points_doc(table)}
-    grows = (growth["p_growth"] < ALPHA_GROWTH
-             and growth["growth_over_durations_mm"] >= MIN_GROWTH_MM)
-    model_grows = (model is not None and model["growth_over_durations_mm"]
-                   >= 0.5 * growth["growth_over_durations_mm"])
+        evidence.append(f"{len(table)} points for {table.pct.nunique()} PCT levels: too "
+                        f"few to test (residual rms {rms:.3f} mm)")
+        return {"effects": [], "ambiguous_with": [], "evidence": evidence,
+                "structured": None, **result}
+    testable = growth["p_growth"] is not None
+    grows = testable and (growth["p_growth"] < ALPHA_GROWTH
+                          and growth["growth_over_durations_mm"] >= MIN_GROWTH_MM)
     structured = grows or (growth["p_nonzero"] < ALPHA_STRUCTURE and rms > TOLERANCE_MM / 2)
     span = f"{table.duration_s.min():g}-{table.duration_s.max():g} s"
-    evidence.append(
-        f"residual grows by {growth['slope_mm_per_h']:.3f} ± {growth['stderr_mm_per_h']:.3f} "
-        f"mm/h (one-sided p = {growth['p_growth']:.3g}; "
-        f"{growth['growth_over_durations_mm']:.2f} mm over {span})")
+    if testable:
+        evidence.append(
+            f"residual grows by {growth['slope_mm_per_h']:.3f} ± "
+            f"{growth['stderr_mm_per_h']:.3f} mm/h (one-sided p = {growth['p_growth']:.3g};"
+            f" {growth['growth_over_durations_mm']:.2f} mm over {span})")
+    else:
+        evidence.append(f"one duration ({span}) or too few points: growth with duration "
+                        "cannot be tested")
     by_pct = table.groupby("pct").residual_mm.mean()
     evidence.append("mean residual per PCT: " + ", ".join(
         f"{pct} {value:+.2f} mm" for pct, value in by_pct.items()))
-    if model is not None:
+    if model is not None and model["growth_over_durations_mm"] is not None:
         evidence.append(f"the model grows by {model['growth_over_durations_mm']:.3f} mm "
                         f"over {span}")
     irrecoverable = bool(measured_after_s) and retardation_s is not None and \
@@ -197,8 +213,12 @@ def trace(kind, measured, predicted, *, measured_after_s=0.0, retardation_s=None
             "deformation is left "
             f"(the model leaves {remaining:.3f} mm on average; measured "
             f"{table.measured_mm.mean():.3f} mm)")
-    if grows and not model_grows:
+    if grows:
+        # the measurement grows faster than the model: permanent deformation
+        # accumulating with time, or more of it than the model's flow gives
         effects = ["viscous-flow"]
+        if model_has_flow:
+            evidence.append("the model's flow dashpot gives too little flow: refit c_flow")
         if not irrecoverable:
             # under load a slow recoverable element grows the same way
             ambiguous = ["second-retardation"]
@@ -207,12 +227,11 @@ def trace(kind, measured, predicted, *, measured_after_s=0.0, retardation_s=None
         effects = ["unexplained"]
         evidence.append(f"residual rms {rms:.3f} mm (F-test against zero p = "
                         f"{growth['p_nonzero']:.3g}) that "
-                        + ("the model's own growth matches" if grows else
-                           f"does not grow with duration (by {MIN_GROWTH_MM} mm or more)")
+                        + (f"does not grow with duration (by {MIN_GROWTH_MM} mm or more)"
+                           if testable else "cannot be tested for growth")
                         + ": no box effect in the catalogue explains it")
     return {"effects": effects, "ambiguous_with": ambiguous, "evidence": evidence,
-            "structured": bool(structured), "residual_rms_mm": rms, "growth": growth,
-            "model_growth": model, "points": _points_doc(table)}
+            "structured": bool(structured), **result}
 
 
 def _points_doc(table):
@@ -280,7 +299,7 @@ def _fit_scale(before, probe, kind, measured, durations):
         raise InputError("the probe flow changed nothing at the calibration durations")
     s = float(delta @ target) / sxx
     rss = float(np.sum((target - s * delta) ** 2))
-    se = math.sqrt(rss / max(len(delta) - 1, 1) / sxx)
+    se = math.sqrt(rss / (len(delta) - 1) / sxx) if len(delta) > 1 else None
     return s, se, len(delta)
 
 
@@ -358,14 +377,13 @@ def close_loop(params, measured_path, config, out_dir, *, seed=0, calibrate_on=N
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError("--out names a file, expected a folder", file=out_dir)
+    if kind == "per-fruit":
+        _check_positions(measured, config, measured_path)
     if before_run is not None:
-        before_run = Path(before_run)
-        frame = pd.read_csv(before_run / "deformations.csv")
-        missing = [d for d in durations if not np.isclose(frame.snapshot_s, d).any()]
-        if missing:
-            raise InputError(f"the before run has no snapshot at {missing[0]:g} s",
-                             file=before_run / "deformations.csv", key="snapshot_s")
-    work = out_dir / ".close_loop.partial"
+        before_run = _check_before_run(Path(before_run), out_dir, durations, config, seed)
+    # everything is built beside the output folder and moved in at the end: a failure
+    # leaves nothing behind
+    work = out_dir.parent / f".{out_dir.name}.close_loop.partial"
     if work.exists():
         shutil.rmtree(work)
     work.mkdir(parents=True)
@@ -397,6 +415,55 @@ def close_loop(params, measured_path, config, out_dir, *, seed=0, calibrate_on=N
     return doc
 
 
+def _check_positions(measured, config, path):
+    """Every per-fruit row must be a fruit and contact point of the scene: PCT1 and
+    PCT2 on the bottom layer (PCT2 only below another layer), PCT3 above it."""
+    cells = config.columns * config.rows
+    for row in measured.itertuples(index=False):
+        layer, position = int(row.layer), int(row.position)
+        fits = (1 <= position <= cells and float(row.layer) == layer
+                and float(row.position) == position
+                and {"PCT1": layer == 1, "PCT2": layer == 1 and config.layers > 1,
+                     "PCT3": 2 <= layer <= config.layers}[row.pct])
+        if not fits:
+            raise InputError(
+                f"{row.pct} at layer {row.layer:g}, position {row.position:g} is not a contact "
+                f"point of the scene ({config.layers} layers of {config.columns} x "
+                f"{config.rows}; PCT1, PCT2 on layer 1, PCT3 above)", file=path, key="position")
+
+
+def _check_before_run(before_run, out_dir, durations, config, seed):
+    """A reusable before run: outside --out, complete, with the measured snapshots and
+    the scene and seed of this loop."""
+    import json
+
+    if before_run.resolve().is_relative_to(out_dir.resolve()):
+        raise InputError("the before run lies inside --out, which close-loop replaces",
+                         file=before_run)
+    for name in ("deformations.csv", "fruits.csv", "summary.json"):
+        if not (before_run / name).is_file():
+            raise InputError(f"no {name}: not a finished simulate-box run folder",
+                             file=before_run)
+    frame = pd.read_csv(before_run / "deformations.csv")
+    missing = [d for d in durations if not np.isclose(frame.snapshot_s, d).any()]
+    if missing:
+        raise InputError(f"the before run has no snapshot at {missing[0]:g} s",
+                         file=before_run / "deformations.csv", key="snapshot_s")
+    summary = json.loads((before_run / "summary.json").read_text())
+    expected = {"seed": seed, "settle_s": config.settle,
+                "fruit.material": config.material, "fruit.diameters": config.diameters,
+                "fruit.n": config.columns * config.rows * config.layers}
+    for key, value in expected.items():
+        node = summary
+        for part in key.split("."):
+            node = (node or {}).get(part)
+        if node != value:
+            raise InputError(f"the before run has {key} = {node!r}, this loop {value!r}: "
+                             "rerun without --before-run", file=before_run / "summary.json",
+                             key=key)
+    return before_run
+
+
 def _json(doc):
     import json
 
@@ -423,7 +490,9 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
     before = observable(before_dir, params, after_s)
     under_load = before.assign(deformation_mm=before.under_load_mm)
     # 2. residual and trace
-    traced = trace(kind, measured, before, measured_after_s=after_s, retardation_s=tau)
+    c_before = float(((params.get("dem") or {}).get("c_flow") or {}).get("value") or 0.0)
+    traced = trace(kind, measured, before, measured_after_s=after_s, retardation_s=tau,
+                   model_has_flow=c_before > 0)
     doc = {
         "kind": kind, "measured": str(measured_path),
         "observable": (f"what remains {after_s:g} s after the test (permanent + recoverable "
@@ -450,15 +519,20 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
         return doc
     # 3. add the flow: probe, fit, rerun
     c_creep, creep_note = creep_flow_viscosity(params)
-    if c_creep is not None:
+    if c_creep is not None and not math.isclose(c_creep, c_before, rel_tol=0.1):
         c_probe, probe_name = c_creep, "flow_creep"
     else:
-        c_probe = PROBE_CN_FACTOR * float(params["dem"]["cn"]["value"])
+        # twice the model's flow, or a size from its dashpot when it has none
+        c_probe = c_before / 2 if c_before else \
+            PROBE_CN_FACTOR * float(params["dem"]["cn"]["value"])
         probe_name = "flow_probe"
     probe_dir = run(probe_name, _with_flow(params, c_probe, "close-loop probe"))
     probe = observable(probe_dir, params, after_s)
     s, se_s, n_fit = _fit_scale(before, probe, kind, measured, calibrate_on)
-    if not s > 0:
+    # the observable is linear in the flow rate 1/c_flow: 1/c = 1/c0 + s (1/c_probe - 1/c0)
+    rate0 = 1 / c_before if c_before else 0.0
+    rate = rate0 + s * (1 / c_probe - rate0)
+    if not rate > 0:
         doc["effect"].update(effects=["unexplained"], ambiguous_with=[])
         doc["effect"]["evidence"].append(
             f"the best flow on the calibration durations is none (scale {s:.3g}): "
@@ -468,8 +542,8 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
         models[probe_name] = probe
         doc["comparison"] = _comparison(kind, measured, models, calibrate_on)
         return doc
-    c_fit = c_probe / s
-    c_se = c_probe * se_s / s**2
+    c_fit = 1 / rate
+    c_se = None if se_s is None else se_s * abs(1 / c_probe - rate0) * c_fit**2
     source = (f"close-loop: fitted on the box measurement {Path(measured_path).name} at "
               f"{', '.join(f'{d:g}' for d in calibrate_on)} s")
     closed = _with_flow(params, c_fit, source)
@@ -479,7 +553,8 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
     after = observable(after_dir, params, after_s)
     linear = before.deformation_mm + s * (probe.deformation_mm - before.deformation_mm)
     linearity = float(np.max(np.abs(after.deformation_mm - linear)))
-    remaining = trace(kind, measured, after, measured_after_s=after_s, retardation_s=tau)
+    remaining = trace(kind, measured, after, measured_after_s=after_s, retardation_s=tau,
+                      model_has_flow=True)
     after_errors = _errors(kind, measured, after, calibrate_on, held_out)
     before_cal = doc["before"]["calibration"]["mean_abs_error_mm"]
     after_cal = after_errors["calibration"]["mean_abs_error_mm"]
@@ -492,15 +567,20 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
                     "F·t/c_flow, tracked per contact"),
         "fitted_on": {"durations_s": calibrate_on, "points": n_fit},
         "specimen_b_flow_equivalent": (None if factor is None else
-                                       {"value": c_fit / factor, "stderr": c_se / factor,
+                                       {"value": c_fit / factor,
+                                        "stderr": None if c_se is None else c_se / factor,
                                         "unit": "N s/m"}),
+        "before_c_flow": c_before or None,
         "from_creep": (None if c_creep is None else {"value": c_creep, "unit": "N s/m"}),
         "creep_note": creep_note}}
     doc["effect"]["improves_calibration_error"] = bool(after_cal < before_cal)
     if not after_cal < before_cal:
-        doc["effect"]["effects"] = ["unexplained"]
+        # the minimum-improvement rule: the flow is tried, reported, and not kept
+        doc["effect"].update(effects=["unexplained"], ambiguous_with=[])
+        doc["effect"]["rejected"] = doc["effect"].pop("added")
         doc["effect"]["evidence"].append("adding viscous-flow does not reduce the error on "
-                                         "the calibration durations")
+                                         "the calibration durations: not kept")
+        closed = params
     doc["after"] = {"model": closed["dem"]["model"], "run": "runs/after",
                     "linearity_max_dev_mm": linearity, **after_errors,
                     "remaining": {k: remaining[k] for k in ("effects", "evidence",
@@ -516,7 +596,8 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
 def _with_metrics(doc):
     """DESIGN.md §3: ``metrics`` per PCT and duration at the top: the after model's, or
     the before model's when nothing was added."""
-    doc["metrics"] = (doc["after"] or doc["before"])["metrics"]
+    kept = doc["after"] is not None and "added" in doc["effect"]
+    doc["metrics"] = (doc["after"] if kept else doc["before"])["metrics"]
     return doc
 
 
@@ -577,10 +658,12 @@ def report(doc):
     lines += ["", f"**Effect: {', '.join(eff['effects']) or 'none'}**"
               + (f" (ambiguous with {', '.join(eff['ambiguous_with'])})"
                  if eff["ambiguous_with"] else ""), ""]
-    added = eff.get("added", {}).get("c_flow")
+    added = (eff.get("added") or eff.get("rejected") or {}).get("c_flow")
     if added:
-        lines += ["## 3. Added: a flow dashpot in series on every fruit contact", "",
-                  f"c_flow = {added['value']:.4g} ± {added['stderr']:.2g} N s/m "
+        title = ("Added" if "added" in eff else
+                 "Tried and not kept (it does not reduce the error)")
+        lines += [f"## 3. {title}: a flow dashpot in series on every fruit contact", "",
+                  f"c_flow = {added['value']:.4g} ± {_fmt(added['stderr'], '.2g')} N s/m "
                   f"(fitted on {added['fitted_on']['points']} points at "
                   f"{', '.join(f'{d:g}' for d in added['fitted_on']['durations_s'])} s)"
                   + (f"; as a creep specimen's b_flow: "

@@ -139,7 +139,9 @@ def box_measurements(params, config, *, c_flow=None, measured_after_s=86400.0, n
 
     ``seed`` seeds the scene (sampled diameters, per-fruit materials), ``noise_seed``
     (default: seed) the noise. Returns (DataFrame in the per-fruit format of
-    validate.read_measured, the run folder). The effect is in the numbers only."""
+    validate.read_measured, the truth's run folder or None when ``run_dir`` is not
+    given: the run then lives in a temporary folder, removed). The effect is in the
+    numbers only."""
     import copy
     import tempfile
 
@@ -149,12 +151,14 @@ def box_measurements(params, config, *, c_flow=None, measured_after_s=86400.0, n
     truth = copy.deepcopy(params)
     if c_flow:
         truth["dem"]["c_flow"] = {"value": float(c_flow), "stderr": None, "unit": "N s/m"}
-    run_dir = Path(run_dir or tempfile.mkdtemp(prefix="peachcal-box-truth-"))
-    run_box(truth, config, run_dir, seed=seed, figures=False)
-    seen = observable(run_dir, truth, measured_after_s)
+    with tempfile.TemporaryDirectory(prefix="peachcal-box-truth-") as tmp:
+        folder = Path(run_dir or tmp)
+        run_box(truth, config, folder, seed=seed, figures=False)
+        seen = observable(folder, truth, measured_after_s)
     seen = seen.assign(position=(seen.row - 1) * seen.col.max() + seen.col)
     return noisy_box_measurements(seen, noise=noise, replicates=replicates, offset=offset,
-                                  seed=seed if noise_seed is None else noise_seed), run_dir
+                                  seed=seed if noise_seed is None else noise_seed), \
+        (Path(run_dir) if run_dir else None)
 
 
 def noisy_box_measurements(seen, *, noise=0.05, replicates=3, offset=0.0, seed=0):
@@ -181,7 +185,7 @@ def write_box_csv(path, frame, *, measured_after_s=86400.0, metadata=None):
     lines = [f"# {key}: {value}" for key, value in meta.items()]
     lines.append("duration_s,pct,layer,position,replicate,deformation_mm")
     for row in frame.itertuples(index=False):
-        lines.append(f"{row.duration_s:g},{row.pct},{row.layer:d},{row.position:d},"
-                     f"{row.replicate:d},{round(row.deformation_mm, 4) + 0.0:.4f}")
+        lines.append(f"{row.duration_s:g},{row.pct},{int(row.layer)},{int(row.position)},"
+                     f"{int(row.replicate)},{round(row.deformation_mm, 4) + 0.0:.4f}")
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
