@@ -54,7 +54,7 @@ orders of magnitude above the 2 µm sensor noise: the plain KV contact misses
 something in those specimens. The richer models fit on request; here the
 information criteria of each model on each structured specimen (lower is
 better). Choosing between them automatically, and naming the effect, is the
-diagnosis (a later stage)."""),
+diagnosis (next section)."""),
     ("code", """rows = []
 for t, f in zip(tests, fits):
     if not f.residual_tests["structured"]:
@@ -233,7 +233,7 @@ The measured deformations were taken 24 h after the test: they are what
 *remained*. A Kelvin–Voigt contact recovers fully when unloaded (`permanent_mm`
 is zero) and gives the same deformation at every duration, while the measured
 maxima grow with duration: that structured residual is where the loop must be
-closed (the next stage)."""),
+closed (notebook 04, `peachcal close-loop`)."""),
     ("code", """doc, ranges = validate(runs / "per-fruit", data / "box" / "pinto2018_ranges.csv")
 pd.DataFrame({pct: {k: v for k, v in per["3600"].items()}
               for pct, per in doc["metrics"].items()}).T"""),
