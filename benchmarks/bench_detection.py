@@ -48,6 +48,7 @@ def box_power(replicates):
     from peachcal.fit import fit_creep
     from peachcal.simulate import load_scene, run_box
     from peachcal.synthetic import creep_test, noisy_box_measurements
+    from peachcal.validate import with_position
 
     fit = fit_creep(creep_test({"k": 1044.0, "b": 38750.0}, seed=0), "kv")
     params = {"creep": creep_document([fit]),
@@ -70,7 +71,7 @@ def box_power(replicates):
                 **params, "dem": {**params["dem"], "c_flow": {"value": c_flow, "unit": "N s/m"}}}
             run_box(truth, config, Path(tmp) / "truth", figures=False)
             seen = observable(Path(tmp) / "truth", truth, 86400.0)
-            seen = seen.assign(position=(seen.row - 1) * 2 + seen.col)
+            seen = with_position(seen)
             pct1 = seen[(seen.pct == "PCT1") & (seen.snapshot_s == 1200.0)].deformation_mm.mean()
             shares = []
             for noise in noises:

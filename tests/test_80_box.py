@@ -12,13 +12,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from peachcal.calibrate import calibrate_dem
 from peachcal.errors import InputError
-from peachcal.export import creep_document, dem_sections
-from peachcal.fit import fit_creep
 from peachcal.simulate import build_box, load_scene, run_box
-from peachcal.synthetic import creep_test
 from peachcal.validate import validate
+from tests.population import calibrated_population
 
 G = 9.80665
 
@@ -26,15 +23,7 @@ G = 9.80665
 @pytest.fixture(scope="module")
 def params():
     """A calibrated params document from five synthetic specimens (a population)."""
-    rng = np.random.default_rng(3)
-    fits = []
-    for seed in range(5):
-        k = 1044.0 * rng.lognormal(0, 0.12)
-        fits.append(fit_creep(creep_test({"k": k, "b": k * 37.1}, seed=seed), "kv"))
-    doc = {"creep": creep_document(fits),
-           "fruit": {"density": {"value": 1032.0, "stderr": None, "unit": "kg/m^3"}}}
-    doc.update(dem_sections(calibrate_dem(doc), doc))
-    return doc
+    return calibrated_population(3, 0.12)
 
 
 @pytest.fixture

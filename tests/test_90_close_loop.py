@@ -9,17 +9,16 @@ import json
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
-from peachcal.calibrate import calibrate_dem
 from peachcal.close_loop import close_loop, creep_flow_viscosity, observable, trace
 from peachcal.errors import InputError
-from peachcal.export import creep_document, dem_sections
+from peachcal.export import creep_document
 from peachcal.fit import fit_creep
 from peachcal.simulate import load_scene, run_box
 from peachcal.synthetic import box_measurements, creep_test, noisy_box_measurements, write_box_csv
-from peachcal.validate import read_measured
+from peachcal.validate import read_measured, with_position
+from tests.population import calibrated_population
 
 TRUE_C_FLOW = 5e6  # N s/m: about 0.5 mm of permanent dent at PCT1 after 1200 s
 
@@ -27,15 +26,7 @@ TRUE_C_FLOW = 5e6  # N s/m: about 0.5 mm of permanent dent at PCT1 after 1200 s
 @pytest.fixture(scope="module")
 def params():
     """Calibrated KV params from five synthetic specimens."""
-    rng = np.random.default_rng(5)
-    fits = []
-    for seed in range(5):
-        k = 1044.0 * rng.lognormal(0, 0.1)
-        fits.append(fit_creep(creep_test({"k": k, "b": k * 37.1}, seed=seed), "kv"))
-    doc = {"creep": creep_document(fits),
-           "fruit": {"density": {"value": 1032.0, "stderr": None, "unit": "kg/m^3"}}}
-    doc.update(dem_sections(calibrate_dem(doc), doc))
-    return doc
+    return calibrated_population(5, 0.1)
 
 
 @pytest.fixture
@@ -96,7 +87,7 @@ def test_clean_box_data_gets_no_effect_in_95_percent(tmp_path, params, config):
     kv_dir = tmp_path / "kv"
     run_box(params, config, kv_dir, seed=3, figures=False)
     predicted = observable(kv_dir, params, 0.0)
-    seen = predicted.assign(position=(predicted.row - 1) * 2 + predicted.col)
+    seen = with_position(predicted)
     named = []
     for seed in range(200):
         frame = noisy_box_measurements(seen, noise=0.05, seed=seed)

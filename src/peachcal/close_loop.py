@@ -49,7 +49,13 @@ import pandas as pd
 
 from peachcal import __version__
 from peachcal.errors import InputError
-from peachcal.validate import TOLERANCE_MM, _per_fruit_metrics, _range_metrics, read_measured
+from peachcal.validate import (
+    TOLERANCE_MM,
+    _per_fruit_metrics,
+    _range_metrics,
+    read_measured,
+    with_position,
+)
 
 __all__ = ["ALPHA_GROWTH", "close_loop", "creep_flow_viscosity", "observable", "trace"]
 
@@ -112,7 +118,7 @@ def _measured_points(kind, measured):
 def residual_table(kind, measured, predicted):
     """Measured, predicted and residual (measured - predicted) [mm] per point."""
     points = _measured_points(kind, measured)
-    sim = predicted.assign(position=(predicted.row - 1) * predicted.col.max() + predicted.col)
+    sim = with_position(predicted)
     if kind == "per-fruit":
         merged = points.merge(sim.rename(columns={"snapshot_s": "duration_s"})
                               [["duration_s", "pct", "layer", "position", "deformation_mm"]],
@@ -241,6 +247,16 @@ def _points_doc(table):
 
 
 # --------------------------------------------------------------------------- the flow
+def _specimen_to_contact(params):
+    """The calibration's factor from a creep specimen's element to a DEM contact input
+    (DEM kn / creep k), or None without both."""
+    try:
+        return (float(params["dem"]["kn"]["value"])
+                / float(params["creep"]["parameters"]["k"]["value"]))
+    except (KeyError, TypeError, ZeroDivisionError):
+        return None
+
+
 def creep_flow_viscosity(params):
     """(c_flow [N s/m] as a DEM contact input, note) from the creep specimens in which
     viscous-flow was named, or (None, why not).
@@ -248,10 +264,9 @@ def creep_flow_viscosity(params):
     The DEM calibration maps a specimen's elements onto contact inputs by one factor
     (two contacts in series: kn = 2 k, cn = 2 b); the same factor maps b_flow. Several
     flowing specimens combine by their mean flow rate (harmonic mean of b_flow)."""
-    creep, dem = params.get("creep") or {}, params.get("dem") or {}
-    try:
-        factor = float(dem["kn"]["value"]) / float(creep["parameters"]["k"]["value"])
-    except (KeyError, TypeError, ZeroDivisionError):
+    creep = params.get("creep") or {}
+    factor = _specimen_to_contact(params)
+    if factor is None:
         return None, "no creep k and DEM kn to map the creep fit onto the contact"
     # one specimen: the document is the specimen's own entry
     specimens = creep.get("specimens") or [creep]
@@ -393,15 +408,13 @@ def close_loop(params, measured_path, config, out_dir, *, seed=0, calibrate_on=N
             durations=durations, calibrate_on=calibrate_on, held_out=held_out,
             before_run=before_run, progress=progress, dt=dt, run_box=run_box))
         doc["wall_time_s"] = wallclock.perf_counter() - start
+        closed = doc.pop("params_closed")
         export.write_atomic(work / "close_loop.json", _json(doc))
         export.write_atomic(work / "close_loop.md", report(doc))
         export.write_atomic(work / "close_loop.png", plotting.figure_bytes(
             plotting.close_loop_figure(doc), "close_loop.png"))
-        closed = doc["params_closed"]
         export.write_atomic(work / "params_closed.yaml",
                             export.dump_yaml(export.merge_params(None, closed)))
-        del doc["params_closed"]
-        export.write_atomic(work / "close_loop.json", _json(doc))
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)
         raise
@@ -558,9 +571,7 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
     after_errors = _errors(kind, measured, after, calibrate_on, held_out)
     before_cal = doc["before"]["calibration"]["mean_abs_error_mm"]
     after_cal = after_errors["calibration"]["mean_abs_error_mm"]
-    factor = (float(params["dem"]["kn"]["value"])
-              / float(params["creep"]["parameters"]["k"]["value"])) \
-        if (params.get("creep") or {}).get("parameters", {}).get("k") else None
+    factor = _specimen_to_contact(params)
     doc["effect"]["added"] = {"c_flow": {
         "value": c_fit, "stderr": c_se, "unit": "N s/m",
         "meaning": ("series flow dashpot on every fruit contact: irrecoverable overlap "
@@ -605,6 +616,7 @@ def _comparison(kind, measured, models, calibrate_on):
     """Rows for the report and the figure: per PCT and duration, the measurement and
     each model's min, mean, max and error of the mean."""
     points = _measured_points(kind, measured)
+    tables = {name: residual_table(kind, measured, frame) for name, frame in models.items()}
     rows = []
     for (duration, pct), group in points.groupby(["duration_s", "pct"]):
         row = {"pct": pct, "duration_s": float(duration),
@@ -624,7 +636,7 @@ def _comparison(kind, measured, models, calibrate_on):
             sel = frame[(frame.pct == pct) & np.isclose(frame.snapshot_s, duration)]
             if sel.empty:
                 continue
-            table = residual_table(kind, measured, frame)
+            table = tables[name]
             t = table[(table.pct == pct) & np.isclose(table.duration_s, duration)]
             row[name] = {"min_mm": float(sel.deformation_mm.min()),
                          "mean_mm": float(sel.deformation_mm.mean()),

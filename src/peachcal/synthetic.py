@@ -142,20 +142,18 @@ def box_measurements(params, config, *, c_flow=None, measured_after_s=86400.0, n
     validate.read_measured, the truth's run folder or None when ``run_dir`` is not
     given: the run then lives in a temporary folder, removed). The effect is in the
     numbers only."""
-    import copy
     import tempfile
 
-    from peachcal.close_loop import observable
+    from peachcal.close_loop import _with_flow, observable
     from peachcal.simulate import run_box
+    from peachcal.validate import with_position
 
-    truth = copy.deepcopy(params)
-    if c_flow:
-        truth["dem"]["c_flow"] = {"value": float(c_flow), "stderr": None, "unit": "N s/m"}
+    truth = _with_flow(params, c_flow, "synthetic truth") if c_flow else params
     with tempfile.TemporaryDirectory(prefix="peachcal-box-truth-") as tmp:
         folder = Path(run_dir or tmp)
         run_box(truth, config, folder, seed=seed, figures=False)
         seen = observable(folder, truth, measured_after_s)
-    seen = seen.assign(position=(seen.row - 1) * seen.col.max() + seen.col)
+    seen = with_position(seen)
     return noisy_box_measurements(seen, noise=noise, replicates=replicates, offset=offset,
                                   seed=seed if noise_seed is None else noise_seed), \
         (Path(run_dir) if run_dir else None)

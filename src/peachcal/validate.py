@@ -25,7 +25,7 @@ import pandas as pd
 
 from peachcal.errors import InputError
 
-__all__ = ["TOLERANCE_MM", "read_measured", "read_run", "validate"]
+__all__ = ["TOLERANCE_MM", "read_measured", "read_run", "validate", "with_position"]
 
 #: the paper's threshold for an event to count as well predicted
 TOLERANCE_MM = 0.2
@@ -119,10 +119,16 @@ def read_run(run_dir):
     return pd.read_csv(path)
 
 
+def with_position(frame):
+    """deformations.csv rows with the position in the layer (1-12 row by row, the
+    paper's Figure 2) that measured files use."""
+    return frame.assign(position=(frame.row - 1) * frame.col.max() + frame.col)
+
+
 def _per_fruit_metrics(sim, exp):
     exp = (exp.groupby(["duration_s", "pct", "layer", "position"], as_index=False)
            .deformation_mm.mean())
-    sim = sim.assign(position=(sim.row - 1) * sim.col.max() + sim.col)
+    sim = with_position(sim)
     metrics = {}
     for (duration, pct), e in exp.groupby(["duration_s", "pct"]):
         s = sim[(np.isclose(sim.snapshot_s, duration)) & (sim.pct == pct)]
