@@ -22,10 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
+from peachcal.box.build import build_box
+from peachcal.box.run import run_box
+from peachcal.box.scene import load_scene
 from peachcal.dem.run import Simulation
 from peachcal.dem.yade import run_yade, yade_executable
-from peachcal.demo import LabPipeline, shipped_data_dir
-from peachcal.simulate import build_box, load_scene, run_box
+from peachcal.demo import LabPipeline
+from peachcal.files import shipped_data_dir
 
 PAPER_DT = 8e-6
 

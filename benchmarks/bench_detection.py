@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from peachcal.diagnose import flow_detection_power
+from peachcal.lab.detection import flow_detection_power
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,13 +42,16 @@ def creep_power(replicates):
 
 
 def box_power(replicates):
-    from peachcal.calibrate import calibrate_dem
-    from peachcal.close_loop import observable, trace
-    from peachcal.export import creep_document, dem_sections
-    from peachcal.fit import fit_creep
-    from peachcal.simulate import load_scene, run_box
-    from peachcal.synthetic import creep_test, noisy_box_measurements
-    from peachcal.validate import with_position
+    from peachcal.box.measured import with_position
+    from peachcal.box.observable import observable
+    from peachcal.box.run import run_box
+    from peachcal.box.scene import load_scene
+    from peachcal.box.synthetic import noisy_box_measurements
+    from peachcal.box.trace import trace
+    from peachcal.calibrate import calibrate_dem, dem_sections
+    from peachcal.lab.documents import creep_document
+    from peachcal.lab.fit import fit_creep
+    from peachcal.lab.synthetic import creep_test
 
     fit = fit_creep(creep_test({"k": 1044.0, "b": 38750.0}, seed=0), "kv")
     params = {"creep": creep_document([fit]),

@@ -15,9 +15,9 @@ import time
 import warnings
 from pathlib import Path
 
-from peachcal.fit import fit_creep
-from peachcal.load import read_creep_csv
-from peachcal.synthetic import creep_test, write_creep_csv
+from peachcal.lab.fit import fit_creep
+from peachcal.lab.load import read_creep_csv
+from peachcal.lab.synthetic import creep_test, write_creep_csv
 
 TRUTH = {
     "kv": {"k": 1044.0, "b": 38750.0},

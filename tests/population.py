@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from peachcal.calibrate import calibrate_dem
-from peachcal.export import creep_document, dem_sections
-from peachcal.fit import fit_creep
-from peachcal.synthetic import creep_test
+from peachcal.calibrate import calibrate_dem, dem_sections
+from peachcal.lab.documents import creep_document
+from peachcal.lab.fit import fit_creep
+from peachcal.lab.synthetic import creep_test
 
 
 def calibrated_population(rng_seed, cv, n=5):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from peachcal.errors import InputError, PeachcalError
-from peachcal.load import read_creep_csv, read_friction_csv
+from peachcal.lab.load import read_creep_csv, read_friction_csv
 from peachcal.units import SUFFIX_TO_SI, split_unit
 
 STEP = "# force_N: 2.5\ntime_s,displacement_mm\n0,0\n0.1,0.01\n0.2,0.02\n"

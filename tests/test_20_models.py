@@ -5,10 +5,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from peachcal.models.creep import CREEP_MODELS, creep_compliance, creep_response
-from peachcal.models.friction import FRICTION_MODELS
-from peachcal.models.superposition import kv_history
-from peachcal.synthetic import load_history
+from peachcal.lab.creep import CREEP_MODELS, creep_compliance, creep_response
+from peachcal.lab.fit import FRICTION_FIT_MODELS
+from peachcal.lab.superposition import kv_history
+from peachcal.lab.synthetic import load_history
 from tests.reference import kv_history_ode
 
 PAPER = {"k": 1044.0, "b": 38750.0}
@@ -16,7 +16,7 @@ PAPER = {"k": 1044.0, "b": 38750.0}
 
 def test_model_names_are_the_interface():
     assert list(CREEP_MODELS) == ["kv", "kv-instant", "burgers", "kv2"]
-    assert list(FRICTION_MODELS) == ["coulomb", "offset"]
+    assert FRICTION_FIT_MODELS == ("coulomb", "offset", "load-dependent")
     assert [p.name for p in CREEP_MODELS["kv2"].parameters] == [
         "k", "b", "k2", "b2", "t_rel", "t_rel2"]
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from peachcal.errors import PeachcalWarning
-from peachcal.fit import fit_creep, fit_friction
-from peachcal.load import read_creep_csv
-from peachcal.synthetic import creep_test, friction_test
+from peachcal.lab.fit import fit_creep, fit_friction
+from peachcal.lab.load import read_creep_csv
+from peachcal.lab.synthetic import creep_test, friction_test
 
 PAPER = {"k": 1044.0, "b": 38750.0}
 N_REPLICATES = 200
@@ -124,7 +124,7 @@ def test_friction_offset_model_recovers_offset():
 
 
 def test_shipped_friction_file_gives_the_papers_mu(data_dir):
-    from peachcal.load import read_friction_csv
+    from peachcal.lab.load import read_friction_csv
 
     fit = fit_friction([read_friction_csv(data_dir / "friction" / "shear_box.csv")])
     lo, hi = fit.mu_ci95
@@ -155,7 +155,7 @@ def test_fit_converges_on_a_100k_point_curve():
 def test_residual_structure_ljung_box_is_statsmodels():
     from statsmodels.stats.diagnostic import acorr_ljungbox
 
-    from peachcal.fit import residual_structure
+    from peachcal.lab.fit import residual_structure
 
     r = np.random.default_rng(0).normal(size=2000)
     r[1:] += 0.08 * r[:-1]
@@ -166,7 +166,7 @@ def test_residual_structure_ljung_box_is_statsmodels():
 def test_non_convergence_is_reported_not_raised(monkeypatch):
     import lmfit
 
-    import peachcal.fit as fit_module
+    import peachcal.lab.fit as fit_module
 
     real = lmfit.minimize
 

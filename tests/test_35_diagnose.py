@@ -5,11 +5,11 @@ import warnings
 import numpy as np
 import pytest
 
-from peachcal.diagnose import EFFECTS, diagnose_creep
 from peachcal.errors import PeachcalWarning
-from peachcal.load import read_creep_csv
-from peachcal.records import CreepTest
-from peachcal.synthetic import creep_test
+from peachcal.lab.diagnose import EFFECTS, diagnose_creep
+from peachcal.lab.load import read_creep_csv
+from peachcal.lab.records import CreepTest
+from peachcal.lab.synthetic import creep_test
 
 PAPER = {"k": 1044.0, "b": 38750.0}
 HISTORY = {"baseline": 20.0, "recovery": 150.0}  # a file with a force_N column
@@ -105,8 +105,8 @@ def test_shipped_specimens_with_undeclared_effects(data_dir):
 # --- friction ---------------------------------------------------------------------------
 
 def _friction(**kwargs):
-    from peachcal.diagnose import diagnose_friction
-    from peachcal.synthetic import friction_test
+    from peachcal.lab.diagnose import diagnose_friction
+    from peachcal.lab.synthetic import friction_test
 
     return diagnose_friction([friction_test(**kwargs)])
 
@@ -131,8 +131,8 @@ def test_clean_friction_data_gives_no_effect_in_95_percent_of_200_replicates():
 
 
 def test_shipped_friction_file_is_clean(data_dir):
-    from peachcal.diagnose import diagnose_friction
-    from peachcal.load import read_friction_csv
+    from peachcal.lab.diagnose import diagnose_friction
+    from peachcal.lab.load import read_friction_csv
 
     diagnosis, _ = diagnose_friction([read_friction_csv(data_dir / "friction" /
                                                         "shear_box.csv")])
@@ -142,7 +142,7 @@ def test_shipped_friction_file_is_clean(data_dir):
 # --- across load levels -----------------------------------------------------------------
 
 def _load_series(stiffening, seed):
-    from peachcal.fit import fit_creep
+    from peachcal.lab.fit import fit_creep
 
     rng = np.random.default_rng(seed)
     fits = []
@@ -154,7 +154,7 @@ def _load_series(stiffening, seed):
 
 
 def test_nonlinear_stiffness_across_load_levels():
-    from peachcal.diagnose import diagnose_load_levels
+    from peachcal.lab.diagnose import diagnose_load_levels
 
     found = diagnose_load_levels(_load_series(0.2, seed=1))
     assert found["effects"] == ["nonlinear-stiffness"]
@@ -166,8 +166,8 @@ def test_nonlinear_stiffness_across_load_levels():
 
 
 def test_one_load_level_says_nothing():
-    from peachcal.diagnose import diagnose_load_levels
-    from peachcal.fit import fit_creep
+    from peachcal.lab.diagnose import diagnose_load_levels
+    from peachcal.lab.fit import fit_creep
 
     fits = [fit_creep(creep_test(PAPER, seed=s), "kv") for s in range(3)]
     assert diagnose_load_levels(fits) is None

@@ -5,22 +5,24 @@ import copy
 import pytest
 import yaml
 
-from peachcal import export
 from peachcal.errors import InputError, PeachcalWarning
-from peachcal.fit import fit_creep, fit_friction
-from peachcal.synthetic import creep_test, friction_test
+from peachcal.files import dump_yaml, write_atomic
+from peachcal.lab.documents import creep_document, friction_document, fruit_section
+from peachcal.lab.fit import fit_creep, fit_friction
+from peachcal.lab.synthetic import creep_test, friction_test
+from peachcal.params import load_params, merge_params, validate_params
 
 PAPER = {"k": 1044.0, "b": 38750.0}
 
 
 @pytest.fixture(scope="module")
 def creep_doc():
-    return export.creep_document([fit_creep(creep_test(PAPER, seed=s), "kv") for s in range(3)])
+    return creep_document([fit_creep(creep_test(PAPER, seed=s), "kv") for s in range(3)])
 
 
 @pytest.fixture(scope="module")
 def friction_doc():
-    return export.friction_document(fit_friction([friction_test(seed=1)]))
+    return friction_document(fit_friction([friction_test(seed=1)]))
 
 
 def test_creep_document_has_the_contract_keys(creep_doc):
@@ -47,16 +49,16 @@ def test_friction_document_has_the_contract_keys(friction_doc):
 
 
 def test_yaml_round_trip_is_exact(creep_doc, friction_doc, tmp_path):
-    doc = export.merge_params(None, {"creep": creep_doc, "friction": friction_doc})
+    doc = merge_params(None, {"creep": creep_doc, "friction": friction_doc})
     path = tmp_path / "params.yaml"
-    export.write_atomic(path, export.dump_yaml(doc))
-    assert export.load_params(path) == doc
+    write_atomic(path, dump_yaml(doc))
+    assert load_params(path) == doc
 
 
 def test_second_fit_merges_into_the_same_file(creep_doc, friction_doc, tmp_path):
     path = tmp_path / "params.yaml"
-    export.write_atomic(path, export.dump_yaml(export.merge_params(path, {"creep": creep_doc})))
-    merged = export.merge_params(path, {"friction": friction_doc})
+    write_atomic(path, dump_yaml(merge_params(path, {"creep": creep_doc})))
+    merged = merge_params(path, {"friction": friction_doc})
     assert merged["creep"] == creep_doc and merged["friction"] == friction_doc
     assert list(merged) == ["peachcal", "creep", "friction"]
 
@@ -88,36 +90,36 @@ def _broken(doc, dotted, value):
 def test_validation_names_the_offending_key(creep_doc, friction_doc, dotted, value, key):
     doc = {"creep": creep_doc, "friction": friction_doc}
     with pytest.raises(InputError) as info:
-        export.validate_params(_broken(doc, dotted, value), "p.yaml")
+        validate_params(_broken(doc, dotted, value), "p.yaml")
     assert info.value.key == key and str(info.value).startswith(f"p.yaml [{key}]")
 
 
 def test_malformed_yaml_names_the_line(write):
     path = write("params.yaml", "creep:\n  model: kv\n  parameters: [unclosed\n")
     with pytest.raises(InputError, match="malformed YAML") as info:
-        export.load_params(path)
+        load_params(path)
     assert info.value.row is not None
     with pytest.raises(InputError, match="empty params file"):
-        export.load_params(write("empty.yaml", ""))
+        load_params(write("empty.yaml", ""))
     with pytest.raises(InputError, match="top"):
-        export.load_params(write("list.yaml", "- 1\n- 2\n"))
+        load_params(write("list.yaml", "- 1\n- 2\n"))
 
 
 def test_papers_density_warns_and_is_kept(creep_doc):
     doc = {"creep": creep_doc,
            "fruit": {"density": {"value": 132.0, "stderr": None, "unit": "kg/m^3"}}}
     with pytest.warns(PeachcalWarning, match="132 kg/m\\^3 is outside"):
-        out = export.validate_params(doc)
+        out = validate_params(doc)
     assert out["fruit"]["density"]["value"] == 132.0
 
 
 def test_fruit_section_from_creep_metadata(write):
-    from peachcal.load import read_creep_csv
+    from peachcal.lab.load import read_creep_csv
 
     base = "# force_N: 2.5\ntime_s,displacement_mm\n0,0\n1,1\n2,1.5\n"
     tests = [read_creep_csv(write(f"{i}.csv", f"# fruit_density_kg_m3: {d}\n" + base))
              for i, d in enumerate((1020, 1040))]
-    section = export.fruit_section(tests)
+    section = fruit_section(tests)
     assert section["density"]["value"] == 1030 and section["density"]["n"] == 2
     assert "diameter" not in section
 
@@ -130,10 +132,10 @@ def test_write_atomic_leaves_nothing_on_failure(tmp_path):
             raise RuntimeError("boom")
 
     with pytest.raises(TypeError):
-        export.write_atomic(target, Boom())
+        write_atomic(target, Boom())
     assert list(tmp_path.iterdir()) == []
 
 
 def test_yaml_is_plain_safe_yaml(creep_doc):
-    text = export.dump_yaml({"creep": creep_doc})
+    text = dump_yaml({"creep": creep_doc})
     assert "!!" not in text and yaml.safe_load(text)["creep"] == creep_doc

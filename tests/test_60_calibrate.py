@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 import yaml
 
-from peachcal import export
-from peachcal.calibrate import CreepSpecimen, calibrate_dem, dem_creep_curve
-from peachcal.fit import fit_creep
-from peachcal.synthetic import creep_test
+from peachcal.calibrate import CreepSpecimen, calibrate_dem, dem_creep_curve, dem_sections
+from peachcal.files import dump_yaml, write_atomic
+from peachcal.lab.documents import creep_document
+from peachcal.lab.fit import fit_creep
+from peachcal.lab.synthetic import creep_test
+from peachcal.params import load_params, merge_params
 
 TRUTH = {
     "kv": {"k": 1044.0, "b": 38750.0},
@@ -23,7 +25,7 @@ TRUTH = {
 
 def _params(model):
     fit = fit_creep(creep_test(TRUTH[model], model=model, seed=1), model)
-    return {"creep": export.creep_document([fit])}
+    return {"creep": creep_document([fit])}
 
 
 def test_two_contacts_in_series_halve_the_stiffness():
@@ -47,10 +49,10 @@ def test_calibration_overlays_the_fit_for_every_model(model):
 def test_dem_section_round_trips_through_params(tmp_path):
     params = _params("burgers")
     result = calibrate_dem(params)
-    doc = export.merge_params(None, {**params, **export.dem_sections(result, params)})
+    doc = merge_params(None, {**params, **dem_sections(result, params)})
     path = tmp_path / "params.yaml"
-    export.write_atomic(path, export.dump_yaml(doc))
-    loaded = export.load_params(path)
+    write_atomic(path, dump_yaml(doc))
+    loaded = load_params(path)
     assert loaded == doc
     assert set(loaded["dem"]) >= {"kn", "cn", "ks", "cs", "mu", "dt", "c_flow"}
     assert set(loaded["calibration"]) >= {"iterations", "rmse_rel", "converged"}

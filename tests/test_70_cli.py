@@ -7,7 +7,7 @@ import sys
 import pytest
 import yaml
 
-from peachcal.synthetic import creep_test, write_creep_csv
+from peachcal.lab.synthetic import creep_test, write_creep_csv
 
 
 def peachcal(*args, cwd=None):

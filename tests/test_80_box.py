@@ -12,9 +12,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from peachcal.box.build import build_box
+from peachcal.box.run import run_box
+from peachcal.box.scene import load_scene
+from peachcal.box.validate import validate
 from peachcal.errors import InputError
-from peachcal.simulate import build_box, load_scene, run_box
-from peachcal.validate import validate
 from tests.population import calibrated_population
 
 G = 9.80665
@@ -79,7 +81,7 @@ def test_static_limit_is_load_over_k(tmp_path, params, scene_file):
     config.excitation = "none"
     # no excitation and bodies placed touching: a long step is accurate (creep error
     # ~0.18 dt / t_rel) and ~20 retardation times settle the column to < 1e-5
-    run_box(params, config, tmp_path, figures=False, dt=0.02)
+    run_box(params, config, tmp_path, dt=0.02)
     frame = pd.read_csv(tmp_path / "deformations.csv")
     for pct, expected in _static_expected(params, config).items():
         got = frame[frame.pct == pct].deformation_mm.to_numpy() / 1e3
@@ -88,7 +90,7 @@ def test_static_limit_is_load_over_k(tmp_path, params, scene_file):
 
 
 def test_symmetric_layout_gives_symmetric_deformations(tmp_path, params, scene_file):
-    run_box(params, _short(load_scene(scene_file)), tmp_path, figures=False)
+    run_box(params, _short(load_scene(scene_file)), tmp_path)
     frame = pd.read_csv(tmp_path / "deformations.csv")
     for _, group in frame.groupby("pct"):
         assert np.ptp(group.deformation_mm) < 1e-6 * group.deformation_mm.mean()
@@ -103,7 +105,7 @@ def test_same_seed_same_result_and_per_fruit_spread(tmp_path, params, scene_file
     def run(seed, folder):
         config = _short(load_scene(scene_file), settle=100.0, snapshots=(2.0,), every=1.0)
         config.diameters, config.material = "sampled", "per-fruit"
-        summary = run_box(params, config, tmp_path / folder, seed=seed, figures=False)
+        summary = run_box(params, config, tmp_path / folder, seed=seed)
         return pd.read_csv(tmp_path / folder / "deformations.csv"), summary
 
     a, _ = run(7, "a")
@@ -123,7 +125,7 @@ def test_trace_excitation_matches_the_sine_it_records(tmp_path, params, scene_fi
     for kind in ("sine", "trace"):
         config = _short(load_scene(scene_file), settle=50.0, snapshots=(4.0,), every=2.0)
         config.excitation, config.trace_csv = kind, str(trace)
-        run_box(params, config, tmp_path / kind, figures=False)
+        run_box(params, config, tmp_path / kind)
         results[kind] = pd.read_csv(tmp_path / kind / "deformations.csv").deformation_mm
     np.testing.assert_allclose(results["trace"], results["sine"], rtol=1e-3)
 
@@ -134,7 +136,7 @@ def _cli(*args, **kwargs):
 
 
 def _write_params(tmp_path, params):
-    from peachcal.export import dump_yaml
+    from peachcal.files import dump_yaml
 
     path = tmp_path / "params.yaml"
     path.write_text(dump_yaml(params))

@@ -11,13 +11,19 @@ import sys
 
 import pytest
 
-from peachcal.close_loop import close_loop, creep_flow_viscosity, observable, trace
+from peachcal.box.close_loop import close_loop
+from peachcal.box.flow import creep_flow_viscosity
+from peachcal.box.measured import read_measured, with_position
+from peachcal.box.observable import observable
+from peachcal.box.run import run_box
+from peachcal.box.scene import load_scene
+from peachcal.box.synthetic import box_measurements, noisy_box_measurements, write_box_csv
+from peachcal.box.trace import trace
 from peachcal.errors import InputError
-from peachcal.export import creep_document
-from peachcal.fit import fit_creep
-from peachcal.simulate import load_scene, run_box
-from peachcal.synthetic import box_measurements, creep_test, noisy_box_measurements, write_box_csv
-from peachcal.validate import read_measured, with_position
+from peachcal.lab.documents import creep_document
+from peachcal.lab.fit import fit_creep
+from peachcal.lab.synthetic import creep_test
+from peachcal.report.files import close_loop_files
 from tests.population import calibrated_population
 
 TRUE_C_FLOW = 5e6  # N s/m: about 0.5 mm of permanent dent at PCT1 after 1200 s
@@ -50,7 +56,7 @@ def test_flow_measured_after_24h_is_named_fitted_and_predicts_the_held_out(
         tmp_path, params, config):
     path = _measured(tmp_path, params, config, "flow", c_flow=TRUE_C_FLOW, noise=0.03)
     assert "flow" not in path.read_text()  # undeclared
-    doc = close_loop(params, path, config, tmp_path / "out", seed=3)
+    doc = close_loop(params, path, config, tmp_path / "out", seed=3, render=close_loop_files)
     effect = doc["effect"]
     assert effect["effects"] == ["viscous-flow"] and effect["ambiguous_with"] == []
     c = effect["added"]["c_flow"]
@@ -75,7 +81,7 @@ def test_flow_measured_under_load_is_ambiguous_with_a_slow_element(tmp_path, par
     frame, _ = box_measurements(params, config, c_flow=TRUE_C_FLOW, measured_after_s=0.0,
                                 noise=0.03, seed=3)
     kv_dir = tmp_path / "kv"
-    run_box(params, config, kv_dir, seed=3, figures=False)
+    run_box(params, config, kv_dir, seed=3)
     result = trace("per-fruit", frame, observable(kv_dir, params, 0.0), measured_after_s=0.0)
     assert result["effects"] == ["viscous-flow"]
     assert result["ambiguous_with"] == ["second-retardation"]
@@ -85,7 +91,7 @@ def test_clean_box_data_gets_no_effect_in_95_percent(tmp_path, params, config):
     """200 seeded noise replicates of a KV box measured under load at 0.05 mm: the
     traced effects are [] in at least 95 % of them."""
     kv_dir = tmp_path / "kv"
-    run_box(params, config, kv_dir, seed=3, figures=False)
+    run_box(params, config, kv_dir, seed=3)
     predicted = observable(kv_dir, params, 0.0)
     seen = with_position(predicted)
     named = []
@@ -120,7 +126,7 @@ def test_the_papers_ranges_trace_to_viscous_flow(tmp_path, params, data_dir):
     assert kind == "ranges" and ranges.attrs["metadata"]["measured_after_s"] == 86400
     config.columns = config.rows = 1
     config.snapshots, config.settle = [3600.0, 5400.0, 7200.0], 100.0
-    run_box(params, config, tmp_path / "kv", seed=0, figures=False)
+    run_box(params, config, tmp_path / "kv", seed=0)
     result = trace(kind, ranges, observable(tmp_path / "kv", params, 86400.0),
                    measured_after_s=86400.0, retardation_s=40.0)
     assert result["effects"] == ["viscous-flow"]
@@ -132,7 +138,7 @@ def test_creep_flow_viscosity_maps_the_specimen_onto_the_contact(params):
     assert creep_flow_viscosity(params)[0] is None
     fit = fit_creep(creep_test({"k": 1044.0, "b": 38750.0, "b_flow": 4e6}, model="burgers",
                                seed=1), "kv")
-    from peachcal.diagnose import diagnose_creep
+    from peachcal.lab.diagnose import diagnose_creep
 
     fit.diagnosis, _ = diagnose_creep(creep_test({"k": 1044.0, "b": 38750.0, "b_flow": 4e6},
                                                  model="burgers", seed=1), fit)
@@ -149,7 +155,7 @@ def test_bad_calibration_durations_and_before_runs(tmp_path, params, config, wri
         close_loop(params, path, config, tmp_path / "out", calibrate_on=[700.0])
     with pytest.raises(InputError, match="before run has no snapshot"):
         run_box(params, config.__class__(**{**config.__dict__, "snapshots": [600.0]}),
-                tmp_path / "short", figures=False)
+                tmp_path / "short")
         close_loop(params, path, config, tmp_path / "out", before_run=tmp_path / "short")
     assert not (tmp_path / "out").exists()
     bad = write("b.csv", "# measured_after_s: a day\nduration_s,pct,layer,position,"
@@ -201,7 +207,7 @@ def test_a_model_with_too_little_flow_is_refitted(tmp_path, params, config):
 def test_before_runs_and_positions_are_checked_before_any_run(tmp_path, params, config,
                                                               write):
     path = _measured(tmp_path, params, config, "flow", c_flow=TRUE_C_FLOW, noise=0.03)
-    run_box(params, config, tmp_path / "out" / "kv", seed=3, figures=False)
+    run_box(params, config, tmp_path / "out" / "kv", seed=3)
     with pytest.raises(InputError, match="inside --out"):
         close_loop(params, path, config, tmp_path / "out", before_run=tmp_path / "out" / "kv")
     with pytest.raises(InputError, match=r"\[seed\]"):
@@ -218,7 +224,7 @@ def test_one_duration_cannot_be_tested_for_growth(tmp_path, params, config):
     config.snapshots = [600.0]
     frame, _ = box_measurements(params, config, noise=0.03, offset=0.4, seed=3)
     kv_dir = tmp_path / "kv"
-    run_box(params, config, kv_dir, seed=3, figures=False)
+    run_box(params, config, kv_dir, seed=3)
     result = trace("per-fruit", frame, observable(kv_dir, params, 86400.0),
                    measured_after_s=86400.0, retardation_s=40.0)
     assert result["effects"] == ["unexplained"]

@@ -12,16 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from peachcal.synthetic import (
-    PAPER_B,
-    PAPER_FORCE,
-    PAPER_K,
-    PAPER_MU,
-    creep_test,
-    friction_test,
-    write_creep_csv,
-    write_friction_csv,
-)
+from peachcal import paper
+from peachcal.lab.synthetic import creep_test, friction_test, write_creep_csv, write_friction_csv
 
 SEED = 2018
 ROOT = Path(__file__).resolve().parents[1] / "data"
@@ -44,8 +36,8 @@ NOISE_M, RESOLUTION_M = 2e-6, 1e-6
 
 
 def specimen_parameters(rng):
-    k = PAPER_K * rng.lognormal(-CV_K**2 / 2, CV_K)
-    t_rel = PAPER_B / PAPER_K * rng.lognormal(-CV_T_REL**2 / 2, CV_T_REL)
+    k = paper.K * rng.lognormal(-CV_K**2 / 2, CV_K)
+    t_rel = paper.B / paper.K * rng.lognormal(-CV_T_REL**2 / 2, CV_T_REL)
     return k, k * t_rel
 
 
@@ -63,8 +55,9 @@ def make_creep(rng):
         if "flow_share" in spec:  # flow over 300 s as a share of F/k
             params["b_flow"] = 300.0 * k / spec.pop("flow_share")
         strain = spec.pop("strain", False)
-        test = creep_test(params, model=model, duration=300.0, rate=10.0, force=PAPER_FORCE,
-                          noise=NOISE_M, resolution=RESOLUTION_M, seed=SEED + i, **spec)
+        test = creep_test(params, model=model, duration=300.0, rate=10.0,
+                          force=paper.SPECIMEN_FORCE, noise=NOISE_M, resolution=RESOLUTION_M,
+                          seed=SEED + i, **spec)
         metadata = {
             "sample_id": sample,
             "source": f"synthetic, peachcal tools/make_data.py, seed {SEED + i}",
@@ -84,7 +77,7 @@ def make_friction():
     # 7 fillings of the upper frame (4 to 10 peaches of 0.111 +- 0.010 kg), 3 replicates each
     rng = np.random.default_rng(SEED + 100)
     fillings = np.array([rng.normal(0.111, 0.010, n).sum() for n in np.repeat(range(4, 11), 3)])
-    test = friction_test(mu=PAPER_MU, normal_mass=fillings, noise=0.05, seed=SEED)
+    test = friction_test(mu=paper.MU_PEACH, normal_mass=fillings, noise=0.05, seed=SEED)
     write_friction_csv(out / "shear_box.csv", test, container_mass=0.050, tare=0.35,
                        metadata={"source": f"synthetic, peachcal tools/make_data.py, seed {SEED}",
                                  "method": "shear box, peaches in both frames; normal = peach "

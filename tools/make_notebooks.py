@@ -22,10 +22,12 @@ from pathlib import Path
 
 import pandas as pd
 
-from peachcal import export, plotting
-from peachcal.demo import shipped_data_dir
-from peachcal.fit import fit_creep, fit_friction
-from peachcal.load import read_creep_csv, read_friction_csv
+from peachcal.files import dump_yaml, shipped_data_dir, write_atomic
+from peachcal.lab.documents import creep_document, friction_document, fruit_section
+from peachcal.lab.fit import fit_creep, fit_friction
+from peachcal.lab.load import read_creep_csv, read_friction_csv
+from peachcal.params import load_params, merge_params
+from peachcal.report import figures
 
 data = shipped_data_dir()
 sorted(p.name for p in (data / "creep").glob("*.csv"))"""),
@@ -48,7 +50,7 @@ table = pd.DataFrame([{
     "structured": f.residual_tests["structured"],
 } for f in fits])
 table.round(4)"""),
-    ("code", "plotting.creep_figure(fits)"),
+    ("code", "figures.creep_figure(fits)"),
     ("md", """Three residuals are structured (runs and Ljung–Box tests, p < 0.01) and two
 orders of magnitude above the 2 µm sensor noise: the plain KV contact misses
 something in those specimens. The richer models fit on request; here the
@@ -72,7 +74,7 @@ the BIC by at least 10 and leaves a white residual. `ambiguous_with` lists what 
 data cannot tell apart (a step test without a baseline cannot separate an
 instantaneous spring from a sensor offset; without a recovery segment, flow from
 drift)."""),
-    ("code", """from peachcal.diagnose import diagnose_creep
+    ("code", """from peachcal.lab.diagnose import diagnose_creep
 
 rows = []
 for t, f in zip(tests, fits):
@@ -83,7 +85,7 @@ for t, f in zip(tests, fits):
                  "RMSE after [µm]": d["after"]["rmse"] * 1e6})
 pd.DataFrame(rows).round(2)"""),
     ("md", "## Population: the biological spread across specimens"),
-    ("code", """doc = export.creep_document(fits)
+    ("code", """doc = creep_document(fits)
 pd.DataFrame(doc["population"]["parameters"]).T"""),
     ("md", """## Shear-box friction
 
@@ -93,17 +95,17 @@ plus the container, minus the tare that moves the empty frame)."""),
     ("code", """friction = fit_friction([read_friction_csv(data / "friction" / "shear_box.csv")])
 print(f"mu = {friction.mu.value:.4f} ± {friction.mu.stderr:.4f}, "
       f"95 % CI {friction.mu_ci95[0]:.4f}–{friction.mu_ci95[1]:.4f} (the paper: 0.512)")
-plotting.friction_figure(friction)"""),
+figures.friction_figure(friction)"""),
     ("md", "## One params.yaml for every later step"),
     ("code", """out = Path(tempfile.mkdtemp()) / "params.yaml"
-params = export.merge_params(out, {"creep": doc, "fruit": export.fruit_section(tests)})
-export.write_atomic(out, export.dump_yaml(params))
-params = export.merge_params(out, {"friction": export.friction_document(friction)})
-export.write_atomic(out, export.dump_yaml(params))
-loaded = export.load_params(out)
+params = merge_params(out, {"creep": doc, "fruit": fruit_section(tests)})
+write_atomic(out, dump_yaml(params))
+params = merge_params(out, {"friction": friction_document(friction)})
+write_atomic(out, dump_yaml(params))
+loaded = load_params(out)
 assert loaded == params
 print(list(loaded))
-print(export.dump_yaml({"creep": {"parameters": loaded["creep"]["parameters"]}}))"""),
+print(dump_yaml({"creep": {"parameters": loaded["creep"]["parameters"]}}))"""),
 ]
 
 
@@ -120,22 +122,23 @@ already violates. The lab data are the shipped **synthetic** files."""),
 import numpy as np
 import pandas as pd
 
-from peachcal import export, plotting
-from peachcal.calibrate import calibrate_dem
-from peachcal.demo import shipped_data_dir
+from peachcal.calibrate import calibrate_dem, dem_sections
 from peachcal.dem.builders import PAPER_FRUIT, PAPER_WOOD, pressed_sphere
 from peachcal.dem.contact import combine, stability_dt
 from peachcal.dem.run import Simulation
-from peachcal.fit import fit_creep, fit_friction
-from peachcal.load import read_creep_csv, read_friction_csv
+from peachcal.files import dump_yaml, shipped_data_dir
+from peachcal.lab.documents import creep_document, friction_document, fruit_section
+from peachcal.lab.fit import fit_creep, fit_friction
+from peachcal.lab.load import read_creep_csv, read_friction_csv
+from peachcal.report import figures
 
 warnings.simplefilter("ignore")
 data = shipped_data_dir()
 tests = [read_creep_csv(p) for p in sorted((data / "creep").glob("*.csv"))]
-params = {"creep": export.creep_document([fit_creep(t, "kv") for t in tests]),
-          "friction": export.friction_document(
+params = {"creep": creep_document([fit_creep(t, "kv") for t in tests]),
+          "friction": friction_document(
               fit_friction([read_friction_csv(data / "friction" / "shear_box.csv")])),
-          "fruit": export.fruit_section(tests)}
+          "fruit": fruit_section(tests)}
 {k: round(v["value"], 1) for k, v in params["creep"]["parameters"].items()}"""),
     ("md", """## Why the paper's step is too large, and ours is not
 
@@ -164,14 +167,14 @@ The specimen is one sphere of its volume between a fixed base and a loaded
 platen: two contacts in series, so the fitted k used naively as k_n gives twice
 the creep. The optimizer finds the inputs that close the gap."""),
     ("code", """result = calibrate_dem(params)
-sections = export.dem_sections(result, params)
+sections = dem_sections(result, params)
 print(f"rmse_rel {result.rmse_rel_initial:.1%} (naive) -> {result.rmse_rel:.1e} in "
       f"{result.iterations} iterations, {result.dem_runs} DEM runs, {result.wall_time:.1f} s")
 pd.DataFrame({"naive": result.initial_inputs, "calibrated": result.inputs})"""),
-    ("code", "plotting.calibration_figure(result)"),
+    ("code", "figures.calibration_figure(result)"),
     ("md", "The `dem` section that simulate-box will read:"),
     ("code", """shown = {k: sections["dem"][k] for k in ("kn", "cn", "mu", "dt")}
-print(export.dump_yaml({"dem": shown}))"""),
+print(dump_yaml({"dem": shown}))"""),
 ]
 
 
@@ -193,10 +196,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from peachcal import plotting
+from peachcal.box.run import run_box
+from peachcal.box.scene import load_scene
+from peachcal.box.validate import validate
 from peachcal.demo import LabPipeline
-from peachcal.simulate import load_scene, run_box
-from peachcal.validate import validate
+from peachcal.report import figures
 
 warnings.simplefilter("ignore")
 lab = LabPipeline()  # fit-creep, fit-friction and calibrate-dem on the shipped data
@@ -225,7 +229,7 @@ print(f"{spread['steps']} steps of {spread['dt_s']:.3g} s, {spread['sim_time_s']
       f"in {spread['wall_time_s']:.1f} s wall")
 pd.DataFrame(spread["snapshots"]["3600"]).T"""),
     ("code", """frame = pd.read_csv(runs / "per-fruit" / "deformations.csv")
-plotting.box_map_figure(frame, config)"""),
+figures.box_map_figure(frame, config)"""),
     ("md", """## Validation against the paper's measured ranges
 
 The paper publishes only the range of the 12 positions per PCT and duration.
@@ -237,7 +241,7 @@ closed (notebook 04, `peachcal close-loop`)."""),
     ("code", """doc, ranges = validate(runs / "per-fruit", data / "box" / "pinto2018_ranges.csv")
 pd.DataFrame({pct: {k: v for k, v in per["3600"].items()}
               for pct, per in doc["metrics"].items()}).T"""),
-    ("code", "plotting.box_ranges_figure(frame, ranges)"),
+    ("code", "figures.box_ranges_figure(frame, ranges)"),
 ]
 
 
@@ -245,7 +249,7 @@ CLOSE_THE_LOOP = [
     ("md", """# 04 — Close the loop: residual → effect → add it → error before and after
 
 At every level of the pipeline the residual of the model against the measurement
-is tested for structure, traced to an effect of the catalogue (DESIGN.md §4) the
+is tested for structure, traced to an effect of the catalogue (docs/formats.md) the
 model lacks, the effect is added, and the error is reported before and after. The
 shipped lab files are **synthetic** (`tools/make_data.py`, seed 2018); the box
 measurement is the paper's own (ranges, 24 h after the test)."""),
@@ -255,11 +259,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from peachcal import plotting
-from peachcal.close_loop import close_loop
+from peachcal.box.close_loop import close_loop
+from peachcal.box.scene import load_scene
 from peachcal.demo import LabPipeline
-from peachcal.diagnose import flow_detection_power
-from peachcal.simulate import load_scene
+from peachcal.lab.detection import flow_detection_power
+from peachcal.report import figures
 
 warnings.simplefilter("ignore")
 lab = LabPipeline()  # KV fits + diagnosis, friction, DEM calibration on the shipped data
@@ -317,7 +321,7 @@ pd.DataFrame(rows).round(2)"""),
                                                    else doc[name])[part]["mean_abs_error_mm"]
                       for part in ("calibration", "held_out")}
               for name in ("paper_comparison", "before", "flow_creep", "after")}).T.round(3)"""),
-    ("code", "plotting.close_loop_figure(doc)"),
+    ("code", "figures.close_loop_figure(doc)"),
     ("md", """Read honestly: like for like (what remains 24 h later) the KV contact leaves
 nothing and misses by the whole measurement; the flow dashpot fitted on 60 and
 90 min brings the mean error from about 1.0 mm to 0.4 mm at 120 min. Against the
@@ -332,15 +336,15 @@ within 0.1 mm and overshoots PCT1."""),
 
 A small box (2 × 2 columns, 600/900/1200 s) with a flow dashpot of known viscosity
 on every fruit, measured 24 h later with 0.03 mm gauge noise in triplicate
-(`peachcal.synthetic.box_measurements`): the file says nothing about flow."""),
-    ("code", """from peachcal.synthetic import box_measurements, write_box_csv
+(`peachcal.box.synthetic.box_measurements`): the file says nothing about flow."""),
+    ("code", """from peachcal.box.synthetic import box_measurements, write_box_csv
 
 small = load_scene(data / "scenes" / "pinto2018.yaml")
 small.columns = small.rows = 2
 small.snapshots, small.settle, small.checkpoint_every = [600.0, 900.0, 1200.0], 100.0, 600.0
 frame, _ = box_measurements(params, small, c_flow=5e6, noise=0.03, seed=3)
 path = write_box_csv(out.parent / "synthetic_flow.csv", frame,
-                     metadata={"generator": "peachcal.synthetic.box_measurements", "seed": 3})
+                     metadata={"generator": "peachcal.box.synthetic.box_measurements", "seed": 3})
 test = close_loop(params, path, small, out.parent / "synthetic", seed=3)
 c = test["effect"]["added"]["c_flow"]
 print("effect:", test["effect"]["effects"], f"c_flow {c['value']:.4g} ± {c['stderr']:.2g} "

@@ -1,4 +1,5 @@
-"""``calibrate-dem``: the DEM creep test, iterated until its curve overlays the fit.
+"""``calibrate-dem``: the DEM creep test, iterated until its curve overlays the fit; the
+``dem`` and ``calibration`` sections of params.yaml it gives.
 
 The paper ran the creep test inside YADE and "corrected the input values until
 both programs presented overlapped curves". Here the same loop is automatic.
@@ -27,14 +28,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from peachcal import __version__, paper
 from peachcal.dem.contact import Material
 from peachcal.dem.run import Simulation
 from peachcal.dem.scene import Scene, Wall
 from peachcal.errors import InputError
-from peachcal.models.creep import CREEP_MODELS, creep_compliance
+from peachcal.lab.creep import CREEP_MODELS, creep_compliance
+from peachcal.lab.documents import now
 
 __all__ = ["DEM_INPUTS", "CalibrationResult", "CreepSpecimen", "calibrate_dem",
-           "dem_creep_curve"]
+           "dem_creep_curve", "dem_sections"]
 
 #: creep-model parameter that starts each DEM input, per model (the naive start)
 DEM_INPUTS = {
@@ -71,9 +74,9 @@ class CreepSpecimen:
 
     force: float
     duration: float
-    height: float = 0.012
-    diameter: float = 0.010
-    density: float = 1032.0
+    height: float = paper.SPECIMEN_HEIGHT
+    diameter: float = paper.SPECIMEN_DIAMETER
+    density: float = paper.DENSITY_ASSUMED
 
     @property
     def radius(self):
@@ -183,3 +186,47 @@ def calibrate_dem(params, *, dt=None, target=TARGET_RMSE_REL, max_evaluations=20
         converged=bool(rmse <= target), dt=float(dt_used),
         wall_time=wallclock.perf_counter() - start, times=times, target=goal,
         initial_curve=initial_curve, final_curve=final_curve)
+
+
+def dem_sections(result, params):
+    """The ``dem`` and ``calibration`` sections of a :class:`CalibrationResult`.
+
+    The standard error of each DEM input is that of the fitted parameter it started
+    from, scaled by the calibration's ratio (the mapping is linear to first order).
+    """
+    creep = params["creep"]["parameters"]
+    dem = {"model": result.model, "representation": REPRESENTATION}
+    for name, value in result.inputs.items():
+        source = creep[DEM_INPUTS[result.model][name]]
+        ratio = value / result.initial_inputs[name]
+        stderr = None if source.get("stderr") is None else source["stderr"] * ratio
+        dem[name] = {"value": value, "stderr": stderr, "unit": UNITS[name]}
+    friction = params.get("friction", {}).get("parameters", {}).get("mu")
+    dem["mu"] = ({"value": friction["value"], "stderr": friction.get("stderr"), "unit": "1",
+                  "source": "fit-friction"} if friction else
+                 {"value": paper.MU_PEACH, "stderr": None, "unit": "1",
+                  "source": "assumption: the paper's peach friction (no friction fit in "
+                            "params)"})
+    for name in ("ks", "cs"):
+        dem[name] = {"value": 0.0, "stderr": None, "unit": UNITS[name],
+                     "source": "assumption: the paper gives no tangential terms; YADE's "
+                               "ViscElMat with kn, cn only has none (zero shear force)"}
+    dem["dt"] = {"value": result.dt, "stderr": None, "unit": "s",
+                 "source": "step of the calibration runs; each scene picks its own "
+                           "automatic step"}
+    specimen = specimen_from_params(params)
+    dem["density"] = {"value": specimen.density, "stderr": None, "unit": "kg/m^3"}
+    calibration = {
+        "iterations": result.iterations, "dem_runs": result.dem_runs,
+        "rmse_rel_initial": result.rmse_rel_initial, "rmse_rel": result.rmse_rel,
+        "target_rmse_rel": TARGET_RMSE_REL, "converged": result.converged,
+        "initial": {name: {"value": v, "unit": UNITS[name]}
+                    for name, v in result.initial_inputs.items()},
+        "specimen": {"force_N": specimen.force, "duration_s": specimen.duration,
+                     "height_m": specimen.height, "diameter_m": specimen.diameter,
+                     "sphere_radius_m": specimen.radius},
+        "wall_time_s": result.wall_time,
+        "provenance": {"peachcal_version": __version__, "timestamp": now(),
+                       "model": result.model},
+    }
+    return {"dem": dem, "calibration": calibration}

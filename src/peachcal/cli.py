@@ -1,9 +1,11 @@
-"""The ``peachcal`` command line (DESIGN.md §5). Commands stay thin: they read,
-call the library, and write through :mod:`export`. Bad input is one line on
+"""The ``peachcal`` command line (docs/commands.md). Commands stay thin: they read,
+call the library, and write through :mod:`peachcal.files`. Each command imports what it
+runs when it runs, so ``peachcal --help`` loads no numerical library. Bad input is one line on
 stderr and exit status 2; nothing is written unless the whole command succeeds."""
 
 import functools
 import logging
+import shutil
 import sys
 import warnings
 from pathlib import Path
@@ -61,6 +63,12 @@ def _check_output(path, *, figure=False, option="--out"):
     return path
 
 
+def _figures():
+    from peachcal.report import figures
+
+    return figures
+
+
 def _progress(items, label):
     from tqdm import tqdm
 
@@ -79,9 +87,9 @@ def main(verbose):
 
 def _fit_creep_files(files, model):
     """Read, fit and diagnose; ``auto`` keeps the diagnosed model of each specimen."""
-    from peachcal.diagnose import diagnose_creep
-    from peachcal.fit import fit_creep
-    from peachcal.load import read_creep_csv
+    from peachcal.lab.diagnose import diagnose_creep
+    from peachcal.lab.fit import fit_creep
+    from peachcal.lab.load import read_creep_csv
 
     tests = [read_creep_csv(f) for f in files]
     fits = []
@@ -96,9 +104,9 @@ def _fit_creep_files(files, model):
 
 def _fit_friction_files(files, model):
     """Read, fit and diagnose; ``auto`` keeps the diagnosed model."""
-    from peachcal.diagnose import diagnose_friction
-    from peachcal.fit import fit_friction
-    from peachcal.load import read_friction_csv
+    from peachcal.lab.diagnose import diagnose_friction
+    from peachcal.lab.fit import fit_friction
+    from peachcal.lab.load import read_friction_csv
 
     tests = [read_friction_csv(f) for f in files]
     base = fit_friction(tests, "coulomb")
@@ -114,23 +122,27 @@ def _write_outputs(out, document, plot, figure):
 
     ``document()`` and ``figure()`` are called only for the outputs asked for.
     """
-    from peachcal import export, plotting
+    from peachcal.files import dump_yaml, write_atomic
 
-    payload = export.dump_yaml(document()) if out is not None else None
-    image = plotting.figure_bytes(figure(), plot) if plot is not None else None
+    payload = dump_yaml(document()) if out is not None else None
+    image = None
+    if plot is not None:
+        from peachcal.report.figures import figure_bytes
+
+        image = figure_bytes(figure(), plot)
     if payload is not None:
-        export.write_atomic(out, payload)
+        write_atomic(out, payload)
         log.info("wrote %s", out)
     if image is not None:
-        export.write_atomic(plot, image)
+        write_atomic(plot, image)
         log.info("wrote %s", plot)
 
 
 def _merged(out, sections):
     """The params document at ``out`` with ``sections`` merged in (for --out)."""
-    from peachcal import export
+    from peachcal.params import merge_params
 
-    return lambda: export.merge_params(out, sections)
+    return lambda: merge_params(out, sections)
 
 
 _MODEL_HELP = ("kv (the paper's), kv-instant, burgers, kv2, or auto: the model the "
@@ -149,14 +161,15 @@ _MODEL_HELP = ("kv (the paper's), kv-instant, burgers, kv2, or auto: the model t
 @_guarded
 def fit_creep_cmd(files, model, out, as_json, plot):
     """Fit a creep model to one or several creep-test CSV files."""
-    from peachcal import export, plotting
+    from peachcal.files import emit
+    from peachcal.lab.documents import creep_document, fruit_section
 
     out, plot = _check_output(out), _check_output(plot, figure=True, option="--plot")
     tests, fits = _fit_creep_files(files, model)
-    doc = export.creep_document(fits)
-    sections = {"creep": doc, "fruit": export.fruit_section(tests)}
-    _write_outputs(out, _merged(out, sections), plot, lambda: plotting.creep_figure(fits))
-    export.emit(doc, as_json=as_json, stream=sys.stdout)
+    doc = creep_document(fits)
+    sections = {"creep": doc, "fruit": fruit_section(tests)}
+    _write_outputs(out, _merged(out, sections), plot, lambda: _figures().creep_figure(fits))
+    emit(doc, as_json=as_json, stream=sys.stdout)
     if not as_json:
         _echo_creep(doc)
 
@@ -195,14 +208,15 @@ def _echo_creep(doc):
 @_guarded
 def fit_friction_cmd(files, model, out, as_json, plot):
     """Fit the Coulomb friction coefficient to shear-box CSV files (trials pooled)."""
-    from peachcal import export, plotting
+    from peachcal.files import emit
+    from peachcal.lab.documents import friction_document
 
     out, plot = _check_output(out), _check_output(plot, figure=True, option="--plot")
     fit = _fit_friction_files(files, model)
-    doc = export.friction_document(fit)
+    doc = friction_document(fit)
     _write_outputs(out, _merged(out, {"friction": doc}), plot,
-                   lambda: plotting.friction_figure(fit))
-    export.emit(doc, as_json=as_json, stream=sys.stdout)
+                   lambda: _figures().friction_figure(fit))
+    emit(doc, as_json=as_json, stream=sys.stdout)
     if not as_json:
         mu = doc["parameters"]["mu"]
         lo, hi = mu["ci95"]
@@ -221,23 +235,24 @@ def fit_friction_cmd(files, model, out, as_json, plot):
 @_guarded
 def calibrate_dem_cmd(params_file, out, as_json, plot, dt):
     """Calibrate the DEM contact inputs until the DEM creep test overlays the fit."""
-    from peachcal import export, plotting
-    from peachcal.calibrate import calibrate_dem
+    from peachcal.calibrate import calibrate_dem, dem_sections
+    from peachcal.files import emit
+    from peachcal.params import load_params, merge_params
 
     out, plot = _check_output(out), _check_output(plot, figure=True, option="--plot")
-    params = export.load_params(params_file)
+    params = load_params(params_file)
     if "creep" not in params:
         raise InputError("no creep section: run fit-creep --out first", file=params_file,
                          key="creep")
     if dt is not None and not dt > 0:
         raise InputError(f"--dt must be positive, got {dt!r}", key="--dt")
     result = calibrate_dem(params, dt=dt)
-    sections = export.dem_sections(result, params)
+    sections = dem_sections(result, params)
     # --out gets the whole params document with the dem sections added (the usual
     # call names the same file as PARAMS)
-    _write_outputs(out, lambda: export.merge_params(None, {**params, **sections}), plot,
-                   lambda: plotting.calibration_figure(result))
-    export.emit(sections, as_json=as_json, stream=sys.stdout)
+    _write_outputs(out, lambda: merge_params(None, {**params, **sections}), plot,
+                   lambda: _figures().calibration_figure(result))
+    emit(sections, as_json=as_json, stream=sys.stdout)
     if not as_json:
         inputs = ", ".join(f"{k} = {v:.5g}" for k, v in result.inputs.items())
         click.echo(f"calibrate-dem ({result.model}): rmse_rel {result.rmse_rel_initial:.3g} "
@@ -278,26 +293,20 @@ def _seconds_list(text, option="--snapshots"):
 def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, dt, resume_dir,
                      as_json, quiet):
     """Run the box of fruit on the vibrating table; write the run folder."""
-    import json
+    from peachcal.box.run import read_run_record, run_box, run_record
+    from peachcal.box.scene import load_scene
+    from peachcal.files import default_scene, emit
+    from peachcal.params import load_params
 
-    from peachcal import export
-    from peachcal.demo import shipped_data_dir
-    from peachcal.simulate import load_scene, run_box
-
+    record = None
     if resume_dir is not None:
         run_dir = resume_dir
-        saved = Path(run_dir) / "run.json"
-        if not saved.exists():
-            raise InputError("no run.json: not a simulate-box run folder", file=run_dir)
-        inputs = json.loads(saved.read_text())
-        params, seed, dt = inputs["params"], inputs["seed"], inputs["dt"]
-        config = load_scene(inputs["scene_file"])
-        config.snapshots, config.settle = inputs["snapshots_s"], inputs["settle_s"]
+        params, config, seed, dt = read_run_record(run_dir)
     else:
         if params_file is None or run_dir is None:
             raise InputError("give PARAMS and --out RUN_DIR (or --resume RUN_DIR)")
-        params = export.load_params(params_file)
-        scene_file = scene_file or shipped_data_dir() / "scenes" / "pinto2018.yaml"
+        params = load_params(params_file)
+        scene_file = scene_file or default_scene()
         config = load_scene(scene_file)
         if snapshots:
             config.snapshots = _seconds_list(snapshots)
@@ -309,11 +318,7 @@ def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, 
             raise InputError(f"--dt must be positive, got {dt!r}", key="--dt")
         if Path(run_dir).exists() and not Path(run_dir).is_dir():
             raise InputError("--out names a file, expected a folder", file=run_dir)
-        Path(run_dir).mkdir(parents=True, exist_ok=True)
-        export.write_atomic(Path(run_dir) / "run.json", json.dumps({
-            "params": params, "scene_file": str(Path(scene_file).resolve()), "seed": seed,
-            "dt": dt, "snapshots_s": config.snapshots, "settle_s": config.settle,
-            "peachcal_version": __version__}, indent=1) + "\n")
+        record = run_record(params, scene_file, config, seed=seed, dt=dt)
     show = not (quiet or as_json) and sys.stderr.isatty()
     bar = None
     if show:
@@ -328,13 +333,22 @@ def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, 
         if bar is not None:
             bar.update(t - bar.n)
 
+    from peachcal.report.files import box_run_figures
+
+    created = not Path(run_dir).exists()
     try:
         summary = run_box(params, config, run_dir, seed=seed, dt=dt,
-                          resume=resume_dir is not None, progress=progress)
+                          resume=resume_dir is not None, progress=progress,
+                          render=box_run_figures, record=record)
+    except PeachcalError:
+        if created:
+            # a fresh run that failed leaves nothing behind
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
     finally:
         if bar is not None:
             bar.close()
-    export.emit(summary, as_json=as_json, stream=sys.stdout)
+    emit(summary, as_json=as_json, stream=sys.stdout)
     if not as_json:
         for snap, per in summary["snapshots"].items():
             text = ", ".join(f"{pct} {v['min_mm']:.3f}-{v['max_mm']:.3f} mm"
@@ -355,13 +369,13 @@ def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, 
 @_guarded
 def validate_cmd(run_dir, measured, out, as_json, plot):
     """Compare a box run with measured deformations (the paper's metrics)."""
-    from peachcal import export, plotting
-    from peachcal.validate import validate
+    from peachcal.box.validate import validate
+    from peachcal.files import emit
 
     out, plot = _check_output(out), _check_output(plot, figure=True, option="--plot")
     doc, _ = validate(run_dir, measured)
-    _write_outputs(out, lambda: doc, plot, lambda: plotting.validation_figure(doc))
-    export.emit(doc, as_json=as_json, stream=sys.stdout)
+    _write_outputs(out, lambda: doc, plot, lambda: _figures().validation_figure(doc))
+    emit(doc, as_json=as_json, stream=sys.stdout)
     if not as_json:
         for pct, per in doc["metrics"].items():
             for duration, m in per.items():
@@ -406,15 +420,16 @@ def close_loop_cmd(params_file, measured, scene_file, out_dir, calibrate_on, mat
                    diameters, before_run, seed, as_json, plot, quiet):
     """Residual of the box model against measurements -> the effect it lacks -> add it,
     rerun, report the error before and after."""
-    from peachcal import export, plotting
-    from peachcal.close_loop import close_loop
-    from peachcal.demo import shipped_data_dir
-    from peachcal.simulate import load_scene
-    from peachcal.validate import read_measured
+    from peachcal.box.close_loop import close_loop
+    from peachcal.box.measured import read_measured
+    from peachcal.box.scene import load_scene
+    from peachcal.files import default_scene, emit, write_atomic
+    from peachcal.params import load_params
+    from peachcal.report.files import box_run_figures, close_loop_files
 
     plot = _check_output(plot, figure=True, option="--plot")
-    params = export.load_params(params_file)
-    config = load_scene(scene_file or shipped_data_dir() / "scenes" / "pinto2018.yaml")
+    params = load_params(params_file)
+    config = load_scene(scene_file or default_scene())
     if material:
         config.material = material
     if diameters:
@@ -440,13 +455,15 @@ def close_loop_cmd(params_file, measured, scene_file, out_dir, calibrate_on, mat
 
     try:
         doc = close_loop(params, measured, config, out_dir, seed=seed, calibrate_on=durations,
-                         before_run=before_run, progress=progress)
+                         before_run=before_run, progress=progress, render=close_loop_files,
+                         render_run=box_run_figures)
     finally:
         if bar is not None:
             bar.close()
     if plot is not None:
-        export.write_atomic(plot, plotting.figure_bytes(plotting.close_loop_figure(doc), plot))
-    export.emit(doc, as_json=as_json, stream=sys.stdout)
+        figures = _figures()
+        write_atomic(plot, figures.figure_bytes(figures.close_loop_figure(doc), plot))
+    emit(doc, as_json=as_json, stream=sys.stdout)
     if not as_json:
         effect = doc["effect"]
         click.echo(f"close-loop: effect {', '.join(effect['effects']) or 'none'}"
@@ -468,10 +485,11 @@ def close_loop_cmd(params_file, measured, scene_file, out_dir, calibrate_on, mat
 @_guarded
 def demo_cmd(out_dir, as_json):
     """Run the pipeline on the shipped data into one folder with a report."""
-    from peachcal import demo, export
+    from peachcal.demo import run_demo
+    from peachcal.files import emit
 
-    summary = demo.run_demo(out_dir)
-    export.emit(summary, as_json=as_json, stream=sys.stdout)
+    summary = run_demo(out_dir)
+    emit(summary, as_json=as_json, stream=sys.stdout)
     if not as_json:
         click.echo(f"peachcal demo: wrote {', '.join(summary['files'])} to {out_dir}", err=True)
 

@@ -5,11 +5,9 @@ Column names and metadata keys carry their unit as a suffix (``time_s``,
 factor to SI. Inside the package everything is SI and names carry no unit.
 """
 
-import numpy as np
-
 from peachcal.errors import InputError
 
-__all__ = ["G0", "SUFFIX_TO_SI", "split_unit", "to_si"]
+__all__ = ["G0", "SUFFIX_TO_SI", "split_unit"]
 
 #: standard gravity [m/s^2]; a file may override it with ``# g_m_s2:``
 G0 = 9.80665
@@ -49,8 +47,3 @@ def split_unit(name, *, file=None):
         key=name,
     )
 
-
-def to_si(name, values, *, file=None):
-    """Return ``(quantity, values in SI)`` for a suffixed column."""
-    quantity, factor = split_unit(name, file=file)
-    return quantity, np.asarray(values, dtype=float) * factor

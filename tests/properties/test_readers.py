@@ -7,8 +7,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from peachcal.errors import InputError, PeachcalWarning
-from peachcal.export import load_params
-from peachcal.load import read_creep_csv, read_friction_csv
+from peachcal.lab.load import read_creep_csv, read_friction_csv
+from peachcal.params import load_params
 
 READERS = (read_creep_csv, read_friction_csv, load_params)
 FUZZ = settings(max_examples=150, deadline=None,

@@ -4,6 +4,7 @@ its assumptions is built from data/scenes by the box simulation)."""
 
 import numpy as np
 
+from peachcal import paper
 from peachcal.dem.contact import Material
 from peachcal.dem.scene import Scene, Wall
 
@@ -11,12 +12,15 @@ __all__ = ["PAPER_FRUIT", "PAPER_WOOD", "box_walls", "fruit_box", "pressed_spher
 
 #: the paper's values (Pinto & Ferraz 2018), density 1032 kg/m^3 assumed (the printed
 #: 132 kg/m^3 is implausible for fruit); no tangential terms, as in the paper
-PAPER_FRUIT = Material(kn=1044.0, cn=38750.0, ks=0.0, cs=0.0, mu=0.512, density=1032.0)
-PAPER_WOOD = Material(kn=9840.0, cn=0.0, ks=0.0, cs=0.0, mu=0.837, density=514.18)
-PAPER_DIAMETER = 0.05911
+PAPER_FRUIT = Material(kn=paper.K, cn=paper.B, ks=0.0, cs=0.0, mu=paper.MU_PEACH,
+                       density=paper.DENSITY_ASSUMED)
+PAPER_WOOD = Material(kn=paper.BOX_STIFFNESS, cn=0.0, ks=0.0, cs=0.0, mu=paper.MU_WOOD,
+                      density=paper.BOX_DENSITY)
+PAPER_DIAMETER = paper.DIAMETER_MEAN
 
 
-def pressed_sphere(force=2.5, fruit=PAPER_FRUIT, plate=PAPER_WOOD, diameter=PAPER_DIAMETER):
+def pressed_sphere(force=paper.SPECIMEN_FORCE, fruit=PAPER_FRUIT, plate=PAPER_WOOD,
+                   diameter=PAPER_DIAMETER):
     """One sphere on a fixed plate pressed by a constant force [N], gravity off."""
     r = diameter / 2
     return Scene(materials=[fruit, plate], positions=[[0.0, 0.0, r]], radii=r,

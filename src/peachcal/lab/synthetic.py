@@ -1,26 +1,21 @@
-"""Seeded synthetic lab data with known truth, for tests, benchmarks and the shipped
-demo files (tools/make_data.py). Everything it makes is synthetic and says so in
-its metadata; which physical effect a curve carries is known only to the caller.
+"""Seeded synthetic lab data (creep and shear-box tests) with known truth, for tests,
+benchmarks and the shipped demo files (tools/make_data.py). Everything it makes is
+synthetic and says so in its metadata; which physical effect a curve carries is known
+only to the caller.
 """
 
 from pathlib import Path
 
 import numpy as np
 
-from peachcal.models.creep import CREEP_MODELS, creep_response
-from peachcal.records import CreepTest, FrictionTest
+from peachcal import paper
+from peachcal.lab.creep import CREEP_MODELS, creep_response
+from peachcal.lab.records import CreepTest, FrictionTest
 from peachcal.units import G0
 
-__all__ = ["box_measurements", "creep_test", "friction_test", "load_history",
-           "write_box_csv", "write_creep_csv", "write_friction_csv"]
+__all__ = ["creep_test", "friction_test", "load_history", "write_creep_csv",
+           "write_friction_csv"]
 
-#: the paper's creep test (Pinto & Ferraz 2018): 2.5 N on a 12 x 10 mm cylinder
-PAPER_FORCE = 2.5
-PAPER_K = 1044.0
-PAPER_B = 38750.0
-PAPER_MU = 0.512
-SPECIMEN_HEIGHT = 0.012
-SPECIMEN_DIAMETER = 0.010
 
 
 def load_history(t, force, *, ramp=0.0, unload_at=None, unload_ramp=0.0):
@@ -36,10 +31,10 @@ def load_history(t, force, *, ramp=0.0, unload_at=None, unload_ramp=0.0):
     return f
 
 
-def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=PAPER_FORCE,
+def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=paper.SPECIMEN_FORCE,
                noise=2e-6, resolution=0.0, seed=0, ramp=0.0, baseline=0.0, recovery=0.0,
-               declare_step=None, offset=0.0, drift=0.0, height=SPECIMEN_HEIGHT,
-               diameter=SPECIMEN_DIAMETER, source="synthetic.csv"):
+               declare_step=None, offset=0.0, drift=0.0, height=paper.SPECIMEN_HEIGHT,
+               diameter=paper.SPECIMEN_DIAMETER, source="synthetic.csv"):
     """A synthetic :class:`CreepTest` of ``model`` with parameters ``params``.
 
     duration : time under load [s]; rate : sampling rate [Hz]; noise : sd of white
@@ -49,7 +44,7 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=PAPE
     (defaults to True when there is neither baseline nor recovery); offset [m] and
     drift [m/s] : sensor zero error and its drift.
     """
-    params = dict(params or {"k": PAPER_K, "b": PAPER_B})
+    params = dict(params or {"k": paper.K, "b": paper.B})
     rng = np.random.default_rng(seed)
     dt = 1.0 / rate
     t = np.round(np.arange(-baseline, duration + recovery + dt / 2, dt) / dt) * dt
@@ -70,7 +65,7 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=PAPE
                      specimen_height=height, specimen_diameter=diameter)
 
 
-def friction_test(*, mu=PAPER_MU, normal_mass=None, noise=0.05, offset=0.0, mu_slope=0.0,
+def friction_test(*, mu=paper.MU_PEACH, normal_mass=None, noise=0.05, offset=0.0, mu_slope=0.0,
                   seed=0, source="synthetic.csv"):
     """Synthetic shear-box trials: one per peach mass in ``normal_mass`` [kg] (default 21
     from 0.45 to 1.15 kg), F = offset + (mu + mu_slope*N) N + white noise, sd ``noise`` [N]."""
@@ -128,62 +123,3 @@ def write_friction_csv(path, test, *, metadata=None, container_mass=0.0, tare=0.
     _write(path, meta, ["trial", "normal_mass_kg", "hanging_mass_kg"],
            [trials, test.normal / G0, hanging], ["%d", "%.4f", "%.4f"])
 
-
-def box_measurements(params, config, *, c_flow=None, measured_after_s=86400.0, noise=0.05,
-                     replicates=3, offset=0.0, seed=0, run_dir=None, noise_seed=None):
-    """Per-fruit box deformations [mm] of known truth: a DEM box run of ``params`` (with a
-    flow dashpot ``c_flow`` [N s/m] on every fruit when given) on the scene ``config``,
-    seen ``measured_after_s`` after the test (0: under load), plus a constant ``offset``
-    [mm] on every fruit (a disturbance outside the box catalogue) and white
-    measurement noise of sd ``noise`` [mm] on each of ``replicates`` measurements.
-
-    ``seed`` seeds the scene (sampled diameters, per-fruit materials), ``noise_seed``
-    (default: seed) the noise. Returns (DataFrame in the per-fruit format of
-    validate.read_measured, the truth's run folder or None when ``run_dir`` is not
-    given: the run then lives in a temporary folder, removed). The effect is in the
-    numbers only."""
-    import tempfile
-
-    from peachcal.close_loop import _with_flow, observable
-    from peachcal.simulate import run_box
-    from peachcal.validate import with_position
-
-    truth = _with_flow(params, c_flow, "synthetic truth") if c_flow else params
-    with tempfile.TemporaryDirectory(prefix="peachcal-box-truth-") as tmp:
-        folder = Path(run_dir or tmp)
-        run_box(truth, config, folder, seed=seed, figures=False)
-        seen = observable(folder, truth, measured_after_s)
-    seen = with_position(seen)
-    return noisy_box_measurements(seen, noise=noise, replicates=replicates, offset=offset,
-                                  seed=seed if noise_seed is None else noise_seed), \
-        (Path(run_dir) if run_dir else None)
-
-
-def noisy_box_measurements(seen, *, noise=0.05, replicates=3, offset=0.0, seed=0):
-    """Replicated noisy measurements of an observable frame (close_loop.observable with a
-    ``position`` column); negative readings are clipped at 0, as a gauge reads."""
-    import pandas as pd
-
-    rng = np.random.default_rng(seed)
-    frames = []
-    for replicate in range(1, replicates + 1):
-        values = seen.deformation_mm.to_numpy() + offset + rng.normal(0.0, noise, len(seen))
-        frames.append(pd.DataFrame({
-            "duration_s": seen.snapshot_s.to_numpy(), "pct": seen.pct.to_numpy(),
-            "layer": seen.layer.to_numpy(), "position": seen.position.to_numpy(),
-            "replicate": replicate, "deformation_mm": np.clip(values, 0.0, None)}))
-    return pd.concat(frames, ignore_index=True)
-
-
-def write_box_csv(path, frame, *, measured_after_s=86400.0, metadata=None):
-    """Write per-fruit box measurements (``duration_s, pct, layer, position, replicate,
-    deformation_mm``) with ``# measured_after_s`` and the given metadata."""
-    path = Path(path)
-    meta = {"source": "synthetic", **(metadata or {}), "measured_after_s": f"{measured_after_s:g}"}
-    lines = [f"# {key}: {value}" for key, value in meta.items()]
-    lines.append("duration_s,pct,layer,position,replicate,deformation_mm")
-    for row in frame.itertuples(index=False):
-        lines.append(f"{row.duration_s:g},{row.pct},{int(row.layer)},{int(row.position)},"
-                     f"{int(row.replicate)},{round(row.deformation_mm, 4) + 0.0:.4f}")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
-from peachcal.models.superposition import kv_history
+from peachcal.lab.superposition import kv_history
 
 __all__ = ["CREEP_MODELS", "CreepModel", "ParameterSpec", "creep_compliance", "creep_response"]
 

@@ -1,5 +1,5 @@
 """The diagnosis of a creep fit: is the residual structured, and which effect of the
-catalogue (DESIGN.md §4) explains it?
+catalogue (docs/formats.md, effect names) explains it?
 
 Each candidate effect is the fitted model augmented by one element or term; a
 candidate explains the residual when it lowers the BIC by at least
@@ -13,12 +13,12 @@ Only one effect per curve is sought (combinations are not tried yet).
 import warnings
 
 from peachcal.errors import PeachcalWarning
-from peachcal.fit import EXTRA_TERMS, fit_creep, fit_friction
+from peachcal.lab.fit import EXTRA_TERMS, fit_creep, fit_friction
 
 __all__ = ["CANDIDATES", "EFFECTS", "FRICTION_EFFECTS", "MIN_BIC_GAIN", "diagnose_creep",
-           "diagnose_friction", "diagnose_load_levels", "flow_detection_power"]
+           "diagnose_friction", "diagnose_load_levels"]
 
-#: creep effect names (the interface of DESIGN.md §4)
+#: creep effect names (the interface; docs/formats.md lists them)
 EFFECTS = ("instantaneous-elasticity", "viscous-flow", "second-retardation", "load-ramp",
            "baseline-offset", "sensor-drift", "nonlinear-stiffness")
 UNEXPLAINED = "unexplained"
@@ -193,45 +193,3 @@ def diagnose_load_levels(fits):
                                           "(at the mean load of the specimens)"}}
             if detected else {}}
 
-
-def flow_detection_power(flow_shares, durations, noises, *, replicates=20, rate=10.0,
-                         k=1044.0, b=38750.0, force=2.5, seed=0):
-    """How often the diagnosis names viscous-flow, by effect size, noise and test length.
-
-    The truth is a Burgers specimen (k, b and a flow dashpot b_flow) under a declared
-    step load, sampled at ``rate`` Hz with white noise, without baseline or recovery
-    (the shipped files' form). Effect size: the flow over 300 s as a share of the KV
-    creep F/k (``flow_shares``), so b_flow = 300 k / share whatever the test length;
-    ``durations`` [s], ``noises`` [m]. Returns a DataFrame with one row per cell:
-    flow_share, duration_s, noise_m, flow_at_end_m, named (share of replicates with
-    viscous-flow named), named_or_ambiguous, other (another effect or unexplained
-    named), replicates."""
-    import pandas as pd
-
-    from peachcal.synthetic import creep_test
-
-    rows = []
-    for share in flow_shares:
-        b_flow = 300.0 * k / share if share > 0 else None
-        for duration in durations:
-            for noise in noises:
-                named = ambiguous = other = 0
-                for r in range(replicates):
-                    truth = {"k": k, "b": b} | ({"b_flow": b_flow} if b_flow else {})
-                    test = creep_test(truth, model="burgers" if b_flow else "kv",
-                                      duration=duration, rate=rate, noise=noise,
-                                      force=force, seed=seed + r)
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore")
-                        diagnosis, _ = diagnose_creep(test)
-                    effects = diagnosis["effects"]
-                    named += effects == ["viscous-flow"]
-                    ambiguous += ("viscous-flow" in effects
-                                  or "viscous-flow" in diagnosis.get("ambiguous_with", []))
-                    other += bool(effects) and effects != ["viscous-flow"]
-                rows.append({"flow_share": share, "duration_s": duration, "noise_m": noise,
-                             "flow_at_end_m": 0.0 if not b_flow else force * duration / b_flow,
-                             "named": named / replicates,
-                             "named_or_ambiguous": ambiguous / replicates,
-                             "other": other / replicates, "replicates": replicates})
-    return pd.DataFrame(rows)

@@ -5,7 +5,10 @@ state, no window; a notebook shows them inline once). matplotlib is imported laz
 import io
 from pathlib import Path
 
-__all__ = ["creep_figure", "figure_bytes", "friction_figure"]
+from peachcal.report.labels import MODEL_LABELS
+
+__all__ = ["box_map_figure", "box_ranges_figure", "calibration_figure", "close_loop_figure",
+           "creep_figure", "figure_bytes", "friction_figure", "validation_figure"]
 
 
 def _figure(**kwargs):
@@ -208,8 +211,6 @@ def close_loop_figure(doc):
     """Per contact point: the measured spread against duration (bars: min-max; dots:
     mean or range midpoint) and each model's mean (lines) and min-max (bands); the
     held-out durations shaded."""
-    from peachcal.close_loop import MODEL_LABELS
-
     rows = doc["comparison"]
     pcts = [p for p in ("PCT1", "PCT2", "PCT3") if any(r["pct"] == p for r in rows)]
     fig = _figure(figsize=(3.6 * len(pcts), 3.6))

@@ -1,6 +1,6 @@
 """Readers: one lab CSV file (with ``# key: value`` metadata) -> one record in SI.
 
-The file format is DESIGN.md §2. Every problem is an :class:`InputError` that
+The file formats are in docs/formats.md. Every problem is an :class:`InputError` that
 names the file, the line (1-based, as an editor shows it) and the column or key.
 """
 
@@ -13,10 +13,10 @@ import numpy as np
 import pandas as pd
 
 from peachcal.errors import InputError
-from peachcal.records import CreepTest, FrictionTest
+from peachcal.lab.records import CreepTest, FrictionTest
 from peachcal.units import G0, split_unit
 
-__all__ = ["read_creep_csv", "read_friction_csv", "read_table"]
+__all__ = ["read_creep_csv", "read_friction_csv", "read_table", "read_text"]
 
 _META = re.compile(r"^#\s*([A-Za-z_][A-Za-z0-9_]*)\s*:\s*(.*?)\s*$")
 
@@ -39,7 +39,8 @@ class Table:
         return len(next(iter(self.columns.values())))
 
 
-def _read_text(path):
+def read_text(path):
+    """(path, sha256, text) of a UTF-8 file; InputError when it is not one."""
     path = Path(path)
     if path.is_dir():
         raise InputError("is a directory, expected a CSV file", file=path)
@@ -79,7 +80,7 @@ def _parse_metadata_value(key, value, path, line):
 
 def read_table(path, allowed):
     """Parse ``path`` into a :class:`Table` whose columns are quantities in ``allowed``."""
-    path, sha, text = _read_text(path)
+    path, sha, text = read_text(path)
     lines = text.splitlines()
     metadata, header_index = {}, None
     for i, line in enumerate(lines):
@@ -157,7 +158,7 @@ def _positive_metadata(table, key):
 
 
 def read_creep_csv(path):
-    """Read a creep test (DESIGN.md §2) into a :class:`CreepTest` in SI."""
+    """Read a creep test (docs/formats.md) into a :class:`CreepTest` in SI."""
     table = read_table(path, CREEP_QUANTITIES)
     t = _require(table, "time")
     height = _positive_metadata(table, "specimen_height_m")
@@ -209,7 +210,7 @@ def read_creep_csv(path):
 
 
 def read_friction_csv(path):
-    """Read a shear-box test (DESIGN.md §2) into a :class:`FrictionTest` in SI.
+    """Read a shear-box test (docs/formats.md) into a :class:`FrictionTest` in SI.
 
     Raw masses (the paper's method): N = normal_mass * g, F = hanging_mass * g;
     ``# container_mass_kg:`` adds the container to every hanging mass. ``# tare_N:``

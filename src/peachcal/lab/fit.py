@@ -17,7 +17,7 @@ from statsmodels.sandbox.stats.runs import runstest_1samp
 from statsmodels.tsa.stattools import acf, q_stat
 
 from peachcal.errors import FitError, InputError, PeachcalWarning
-from peachcal.models.creep import CREEP_MODELS, ParameterSpec, creep_response
+from peachcal.lab.creep import CREEP_MODELS, ParameterSpec, creep_response
 
 __all__ = [
     "CreepFit",

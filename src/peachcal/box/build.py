@@ -1,0 +1,120 @@
+"""The box as a DEM scene: fruits stacked in columns in a wooden box fixed to the
+table, their diameters (fixed or sampled) and materials (one, or one per fruit drawn
+from the creep population), and the fruit table that says where each fruit is."""
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pandas as pd
+
+from peachcal.box.scene import read_acceleration_trace
+from peachcal.dem.builders import box_walls
+from peachcal.dem.contact import Material
+from peachcal.dem.scene import Scene
+from peachcal.errors import InputError
+from peachcal.units import G0
+
+__all__ = ["CLEARANCE", "PCTS", "FruitTable", "build_box"]
+
+PCTS = ("PCT1", "PCT2", "PCT3")
+#: clearance around each fruit in its cell, as a share of the largest diameter
+CLEARANCE = 5e-3
+
+
+@dataclass
+class FruitTable:
+    """Per fruit: layer (1 bottom), row, col, position (1-12 row by row), diameter [m],
+    kn [N/m], cn [N s/m], c_flow [N s/m] (0: no flow), and the index of the fruit below
+    (-1 on the bottom)."""
+
+    layer: np.ndarray
+    row: np.ndarray
+    col: np.ndarray
+    position: np.ndarray
+    diameter: np.ndarray
+    kn: np.ndarray
+    cn: np.ndarray
+    c_flow: np.ndarray
+    below: np.ndarray
+
+    def frame(self):
+        return pd.DataFrame({k: v for k, v in asdict(self).items()})
+
+
+def _dem_inputs(params):
+    dem = params.get("dem")
+    if not dem:
+        raise InputError("no dem section: run calibrate-dem first", key="dem")
+    inputs = {name: float(dem[name]["value"]) for name in
+              ("kn", "cn", "ks", "cs", "mu", "k_inst", "c_flow", "kn2", "cn2") if name in dem}
+    density = dem.get("density", {}).get("value") or \
+        params.get("fruit", {}).get("density", {}).get("value") or 1032.0
+    return inputs, float(density)
+
+
+def _per_fruit_scales(params, n, rng):
+    """Stiffness and damping factors per fruit, drawn from the creep population
+    (log-normal with its means, sds and k-b correlation)."""
+    creep = params.get("creep", {})
+    pop = creep.get("population")
+    if not pop or pop.get("n_specimens", 0) < 3:
+        raise InputError("per-fruit material needs a creep population of 3 or more "
+                         "specimens (fit-creep with several files)", key="creep.population")
+    k, b = pop["parameters"]["k"], pop["parameters"]["b"]
+    rho = pop.get("correlation", {}).get("k", {}).get("b", 0.0)
+    s_k = math.sqrt(math.log(1 + k["cv"] ** 2))
+    s_b = math.sqrt(math.log(1 + b["cv"] ** 2))
+    cov = np.array([[s_k**2, rho * s_k * s_b], [rho * s_k * s_b, s_b**2]])
+    z = rng.multivariate_normal([-s_k**2 / 2, -s_b**2 / 2], cov, size=n)
+    return np.exp(z[:, 0]), np.exp(z[:, 1])
+
+
+def build_box(config, params, seed=0, vibrating=True):
+    """The DEM scene of the box and its fruit table."""
+    rng = np.random.default_rng(seed)
+    inputs, density = _dem_inputs(params)
+    nx, ny, nl = config.columns, config.rows, config.layers
+    n = nx * ny * nl
+    d_mean = config.diameter_mean
+    if config.diameters == "sampled":
+        diameters = rng.normal(d_mean, config.diameter_cv * d_mean, n)
+    else:
+        diameters = np.full(n, d_mean)
+    if config.material == "per-fruit":
+        fk, fb = _per_fruit_scales(params, n, rng)
+    else:
+        fk, fb = np.ones(n), np.ones(n)
+    layer = np.repeat(np.arange(1, nl + 1), nx * ny)
+    position = np.tile(np.arange(1, nx * ny + 1), nl)
+    row = (position - 1) // nx + 1
+    col = (position - 1) % nx + 1
+    below = np.where(layer > 1, np.arange(n) - nx * ny, -1)
+    # columns stacked: each fruit sits on the one below, centred in its cell; the
+    # cells are as wide as the largest fruit plus a small clearance, so that fruits
+    # touch the ones above and below but not their neighbours (scene assumptions)
+    pitch = float(np.max(diameters)) * (1.0 + CLEARANCE)
+    z = np.zeros(n)
+    for i in range(n):
+        r = diameters[i] / 2
+        z[i] = r if below[i] < 0 else z[below[i]] + diameters[below[i]] / 2 + r
+    positions = np.column_stack([(col - 0.5) * pitch, (row - 0.5) * pitch, z])
+    wood = Material(kn=config.wall_kn, cn=config.wall_cn, mu=config.wall_mu,
+                    density=config.wall_density)
+    fruits = [Material(density=density, **{**inputs, "kn": inputs["kn"] * fk[i],
+                                           "cn": inputs["cn"] * fb[i]}) for i in range(n)]
+    motion = {}
+    if vibrating and config.excitation == "sine" and config.amplitude > 0:
+        motion = {"kind": "sine", "amplitude": (0.0, 0.0, config.amplitude),
+                  "frequency": config.frequency}
+    elif vibrating and config.excitation == "trace":
+        t, x = read_acceleration_trace(config.trace_csv)
+        values = np.column_stack([np.zeros_like(x), np.zeros_like(x), x])
+        motion = {"kind": "trace", "times": t, "values": values}
+    walls = box_walls((nx * pitch, ny * pitch), material=0, **motion)
+    scene = Scene(materials=[wood, *fruits], positions=positions, radii=diameters / 2,
+                  sphere_material=np.arange(1, n + 1), walls=walls, gravity=(0.0, 0.0, -G0))
+    table = FruitTable(layer=layer, row=row, col=col, position=position, diameter=diameters,
+                       kn=np.array([f.kn for f in fruits]), cn=np.array([f.cn for f in fruits]),
+                       c_flow=np.array([f.c_flow for f in fruits]), below=below)
+    return scene, table

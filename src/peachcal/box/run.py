@@ -1,0 +1,282 @@
+"""``simulate-box``: the paper's box of peaches on a vibrating table, for hours.
+
+A scene file (data/scenes/pinto2018.yaml) says the box, the layout, the fruit
+diameters, the excitation and the run; params.yaml gives the calibrated contact
+inputs (``dem``) and the fruit density. The run settles the fruits under gravity,
+then vibrates the box and takes snapshots of the deformation at three contact points
+per column: PCT1 (lower fruit on the box bottom), PCT2 (upper side of the lower
+fruit) and PCT3 (lower side of the upper fruit). It checkpoints, resumes, and writes
+a run folder (docs/formats.md): deformations.csv, fruits.csv, summary.json,
+checkpoint.npz, and the figures a ``render`` hook gives it.
+"""
+
+import hashlib
+import json
+import os
+import time as wallclock
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from peachcal import __version__
+from peachcal.box.build import build_box
+from peachcal.dem.run import Simulation
+from peachcal.errors import InputError
+from peachcal.files import write_atomic
+
+__all__ = ["RUN_RECORD", "deformations", "fingerprint", "read_run_record", "run_box",
+           "run_record"]
+
+
+def _share(k_self, k_other):
+    """Share of a contact's overlap taken by the body of stiffness k_self (series springs;
+    a zero stiffness is rigid). The same rule with the flow viscosities splits the
+    irrecoverable overlap (a zero c_flow does not flow)."""
+    if k_other == 0:
+        return 1.0
+    if k_self == 0:
+        return 0.0
+    return (1 / k_self) / (1 / k_self + 1 / k_other)
+
+
+def deformations(packed, table, config, snapshot):
+    """Rows of deformations.csv for the current state."""
+    rows = []
+    wall_kn = config.wall_kn
+    above = {int(b): i for i, b in enumerate(table.below) if b >= 0}
+    for i in range(len(table.layer)):
+        base = {"snapshot_s": snapshot, "fruit_id": i + 1, "layer": int(table.layer[i]),
+                "row": int(table.row[i]), "col": int(table.col[i])}
+        contacts = []
+        kn, c_flow = table.kn, table.c_flow
+        if table.below[i] < 0:
+            slot = packed.slot_of(i, 0, wall=True)
+            # the wood has no flow dashpot: the fruit takes all of the bottom's flow
+            contacts.append(("PCT1", slot, _share(kn[i], wall_kn), 1.0))
+            if i in above:
+                j = above[i]
+                contacts.append(("PCT2", packed.slot_of(i, j), _share(kn[i], kn[j]),
+                                 _share(c_flow[i], c_flow[j])))
+        else:
+            j = int(table.below[i])
+            contacts.append(("PCT3", packed.slot_of(i, j), _share(kn[i], kn[j]),
+                             _share(c_flow[i], c_flow[j])))
+        for pct, slot, share, flow_share in contacts:
+            a, b, wall = int(packed.slot_a[slot]), int(packed.slot_b[slot]), \
+                bool(packed.slot_wall[slot])
+            overlap = max(packed.overlap(a, b, wall), 0.0)
+            flow = min(float(packed.dflow[slot]), overlap)
+            # the elastic part splits by compliance, the flow by flow viscosity
+            deformation = (overlap - flow) * share + flow * flow_share
+            rows.append({**base, "pct": pct, "deformation_mm": deformation * 1e3,
+                         "permanent_mm": flow * flow_share * 1e3})
+    return rows
+
+
+def _summary_stats(frame):
+    stats = {}
+    for (snap, pct), group in frame.groupby(["snapshot_s", "pct"]):
+        stats.setdefault(f"{snap:g}", {})[pct] = {
+            "min_mm": float(group.deformation_mm.min()),
+            "mean_mm": float(group.deformation_mm.mean()),
+            "max_mm": float(group.deformation_mm.max()),
+            "permanent_max_mm": float(group.permanent_mm.max())}
+    return stats
+
+
+def _write_json(path, doc):
+    write_atomic(path, json.dumps(doc, indent=2, allow_nan=False) + "\n")
+
+
+def fingerprint(params, config, seed, dt):
+    """sha256 of everything a run's result depends on: the params, the scene as read,
+    the seed and the step (a checkpoint or a run folder of other inputs differs)."""
+    doc = {"params": params, "scene": config.as_dict(), "seed": seed, "dt": dt}
+    text = json.dumps(doc, sort_keys=True, default=str, allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _save_checkpoint(run_dir, phase, sim, rows, wall_time, key):
+    """State arrays, phase and the snapshots so far, in one file replaced atomically."""
+    meta = {"phase": phase, "time_s": sim.time, "dt": sim.dt, "rows": rows,
+            "steps": sim.steps, "wall_time_s": wall_time, "fingerprint": key}
+    tmp = run_dir / ".checkpoint.tmp.npz"
+    np.savez(tmp, meta=np.array(json.dumps(meta)), **sim.packed.state_arrays())
+    os.replace(tmp, run_dir / "checkpoint.npz")
+
+
+def _load_checkpoint(run_dir, key):
+    """The checkpoint's metadata and state arrays; InputError when there is none, when it
+    cannot be read, or when it belongs to other inputs."""
+    path = run_dir / "checkpoint.npz"
+    if not path.exists():
+        raise InputError("no checkpoint to resume from", file=run_dir)
+    try:
+        with np.load(path) as data:
+            arrays = {name: data[name] for name in data.files if name != "meta"}
+            meta = json.loads(str(data["meta"]))
+    except (OSError, ValueError, KeyError, EOFError) as exc:
+        raise InputError(f"unreadable checkpoint ({type(exc).__name__}): delete the run "
+                         "folder and start again", file=path) from None
+    if not isinstance(meta, dict) or meta.get("fingerprint") != key:
+        raise InputError("this checkpoint belongs to another run (other params, scene, seed "
+                         "or dt): resume the folder it came from, or start a new run",
+                         file=path)
+    return meta, arrays
+
+
+#: the inputs of a run, kept in its folder so that --resume needs nothing else
+RUN_RECORD = "run.json"
+RECORD_KEYS = ("params", "scene_file", "scene_sha256", "seed", "dt", "snapshots_s",
+               "settle_s", "peachcal_version")
+
+
+def run_record(params, scene_file, config, *, seed, dt):
+    """The run.json of a new run: its inputs, and the scene file's content hash."""
+    scene_file = Path(scene_file).resolve()
+    return {"params": params, "scene_file": str(scene_file),
+            "scene_sha256": hashlib.sha256(scene_file.read_bytes()).hexdigest(),
+            "seed": seed, "dt": dt, "snapshots_s": list(config.snapshots),
+            "settle_s": config.settle, "peachcal_version": __version__}
+
+
+def read_run_record(run_dir):
+    """(params, config, seed, dt) of the run in ``run_dir`` from its run.json, checked:
+    a missing, corrupt or foreign run.json, a params document that no longer
+    validates, or a scene file changed or gone since the run started is an InputError."""
+    from peachcal.box.scene import load_scene
+    from peachcal.params import validate_params
+
+    path = Path(run_dir) / RUN_RECORD
+    if not Path(run_dir).is_dir():
+        raise InputError("no such run folder", file=run_dir)
+    if not path.is_file():
+        raise InputError(f"no {RUN_RECORD}: not a simulate-box run folder", file=run_dir)
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        row = getattr(exc, "lineno", None)
+        raise InputError(f"corrupt {RUN_RECORD} ({getattr(exc, 'msg', exc)}): the run cannot "
+                         "be resumed; start a new one", file=path, row=row) from None
+    if not isinstance(record, dict):
+        raise InputError(f"not a simulate-box {RUN_RECORD} (expected a JSON object)", file=path)
+    missing = [key for key in RECORD_KEYS if key not in record]
+    if missing:
+        raise InputError(f"not a simulate-box {RUN_RECORD}: missing {', '.join(missing)}",
+                         file=path, key=missing[0])
+    params = validate_params(record["params"], f"{path} (params)")
+    scene_file = Path(record["scene_file"])
+    if not scene_file.is_file():
+        raise InputError(f"the run's scene file {scene_file} is gone: restore it to resume",
+                         file=path, key="scene_file")
+    if hashlib.sha256(scene_file.read_bytes()).hexdigest() != record["scene_sha256"]:
+        raise InputError(f"the scene file {scene_file} changed since the run started: "
+                         "restore it, or start a new run", file=path, key="scene_sha256")
+    config = load_scene(scene_file)
+    config.snapshots, config.settle = record["snapshots_s"], record["settle_s"]
+    return params, config, record["seed"], record["dt"]
+
+
+def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=None,
+            render=None, record=None):
+    """Settle, vibrate, snapshot; write the run folder. Returns summary.json's content.
+
+    ``resume``: continue from run_dir/checkpoint.npz (same inputs, same result).
+    ``progress(sim_time, total_time)`` is called as the run advances.
+    ``render(frame, config)``: {file name: bytes} of figures to write into the run
+    folder (report.files.box_run_figures gives the standard ones); none by default.
+    ``record``: the run.json to write (:func:`run_record`). The scenes are built and
+    checked before the folder is made, so bad inputs leave nothing behind.
+    """
+    run_dir = Path(run_dir)
+    start = wallclock.perf_counter()
+    total = config.settle + config.duration
+    settle_scene, table = build_box(config, params, seed, vibrating=False)
+    scene, _ = build_box(config, params, seed, vibrating=True)
+    settle = Simulation(settle_scene, dt=dt)
+    vib = Simulation(scene, dt=dt)
+    key = fingerprint(params, config, seed, dt)
+    rows, phase, wall_before = [], "settle", 0.0
+    checkpoint = None
+    if resume:
+        checkpoint, saved = _load_checkpoint(run_dir, key)
+        phase, rows, wall_before = checkpoint["phase"], checkpoint["rows"], \
+            checkpoint["wall_time_s"]
+    if run_dir.exists() and not run_dir.is_dir():
+        raise InputError("names a file, expected a run folder", file=run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if record is not None:
+        _write_json(run_dir / RUN_RECORD, record)
+
+    def report(offset):
+        return None if progress is None else (lambda t: progress(offset + t, total))
+
+    if phase == "settle":
+        if checkpoint is not None:
+            settle.packed.restore(saved)
+        grid = sorted({*np.arange(config.checkpoint_every, config.settle,
+                                  config.checkpoint_every), config.settle})
+        for t in grid:
+            if t <= settle.time + 1e-9:
+                continue
+            settle.run_until(t, progress=report(0.0))
+            _save_checkpoint(run_dir, "settle", settle, rows, wall_before + settle.wall_time,
+                             key)
+        # hand the settled state to the vibrating scene; its clock starts at 0
+        state = settle.packed.state_arrays()
+        state["time"] = np.array([0.0, state["time"][1]])
+        state["energy"] = np.zeros(4)
+        vib.packed.restore(state)
+        wall_before += settle.wall_time
+        phase = "vibrate"
+        _save_checkpoint(run_dir, phase, vib, rows, wall_before, key)
+    else:
+        vib.packed.restore(saved)
+    snapshots = list(config.snapshots)
+    grid = sorted({*snapshots, *np.arange(config.checkpoint_every, config.duration,
+                                          config.checkpoint_every)})
+    for t in grid:
+        if t <= vib.time + 1e-9:
+            continue
+        vib.run_until(t, progress=report(config.settle))
+        if any(abs(t - s) < 1e-9 for s in snapshots):
+            rows += deformations(vib.packed, table, config, t)
+        _save_checkpoint(run_dir, phase, vib, rows, wall_before + vib.wall_time, key)
+    frame = pd.DataFrame(rows, columns=["snapshot_s", "fruit_id", "layer", "row", "col", "pct",
+                                        "deformation_mm", "permanent_mm"])
+    steps = vib.steps  # the step counter travels with the state: settling included
+    summary = {
+        "scene": config.name,
+        "peachcal_version": __version__,
+        "seed": seed,
+        "steps": int(steps),
+        "dt_s": vib.dt,
+        "settle_dt_s": settle.dt,
+        "settle_s": config.settle,
+        "sim_time_s": config.settle + config.duration,
+        "wall_time_s": wall_before + vib.wall_time,
+        "run_wall_time_s": wallclock.perf_counter() - start,
+        "excitation": {"kind": config.excitation, "frequency_Hz": config.frequency,
+                       "amplitude_m": config.amplitude},
+        "fruit": {"diameters": config.diameters, "material": config.material,
+                  "n": len(table.layer)},
+        "permanent_note": ("zero: a Kelvin-Voigt contact recovers fully when unloaded"
+                           if not _has_flow(params) else
+                           "the flow dashpot's irrecoverable overlap, split between the "
+                           "two bodies by their flow viscosities (the wood does not flow)"),
+        "snapshots": _summary_stats(frame),
+        "assumptions": config.assumptions,
+    }
+    write_atomic(run_dir / "deformations.csv", frame.to_csv(index=False, float_format="%.6g"))
+    write_atomic(run_dir / "fruits.csv", table.frame().to_csv(index=False, float_format="%.6g"))
+    _write_json(run_dir / "summary.json", summary)
+    if render is not None and len(frame):
+        for name, data in render(frame, config).items():
+            write_atomic(run_dir / name, data)
+    return summary
+
+
+def _has_flow(params):
+    dem = params.get("dem") or {}
+    return bool(dem.get("c_flow", {}).get("value"))

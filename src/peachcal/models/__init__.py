@@ -1,1 +1,0 @@
-"""Constitutive laws as plain NumPy functions: creep compliances and friction."""
