@@ -23,6 +23,7 @@ response of the fitted model at the test's nominal load.
 
 import math
 import time as wallclock
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,9 +33,10 @@ from peachcal import __version__, paper
 from peachcal.dem.contact import Material
 from peachcal.dem.run import Simulation
 from peachcal.dem.scene import Scene, Wall
-from peachcal.errors import InputError
+from peachcal.errors import InputError, PeachcalWarning
 from peachcal.lab.creep import CREEP_MODELS, creep_compliance
 from peachcal.lab.documents import now
+from peachcal.params import Specimen, as_params
 
 __all__ = ["DEM_INPUTS", "CalibrationResult", "CreepSpecimen", "calibrate_dem",
            "dem_creep_curve", "dem_sections"]
@@ -126,35 +128,51 @@ class CalibrationResult:
     final_curve: np.ndarray = field(repr=False)
 
 
-def _creep_target(creep_doc):
-    model = creep_doc.get("model")
-    if model not in CREEP_MODELS:
-        raise InputError(f"unknown creep model {model!r}", key="creep.model")
-    params = {name: p["value"] for name, p in creep_doc["parameters"].items()}
-    return CREEP_MODELS[model], params
+def _creep_target(creep):
+    return CREEP_MODELS[creep.model], {name: q.value for name, q in creep.parameters.items()}
 
 
 def specimen_from_params(params):
-    """The :class:`CreepSpecimen` described by a params document."""
-    creep = params["creep"]
-    entry = creep["specimens"][0] if "specimens" in creep else creep
-    load = entry.get("load") or {}
-    geometry = entry.get("specimen") or {}
-    force = load.get("force_N", 2.5)
-    duration = max((s.get("load", {}).get("duration_s", 0.0)
-                    for s in creep.get("specimens", [creep])), default=0.0) or 300.0
-    density = params.get("fruit", {}).get("density", {}).get("value", 1032.0)
-    return CreepSpecimen(force=float(force), duration=float(duration),
-                         height=float(geometry.get("height_m") or 0.012),
-                         diameter=float(geometry.get("diameter_m") or 0.010),
-                         density=float(density))
+    """The :class:`CreepSpecimen` of a params document (or :class:`Params`), and the
+    assumptions it had to make: the load and the time under load must be in the creep
+    section; a specimen geometry or fruit density the document does not give is the
+    paper's (12 x 10 mm cylinder; 1032 kg/m^3), warned about and recorded."""
+    p = as_params(params)
+    if p.creep is None:
+        raise InputError("no creep section: run fit-creep --out first", key="creep")
+    entries = p.creep.entries
+    first = entries[0]
+    where = "creep.specimens.0" if p.creep.specimens else "creep"
+    if first.load is None:
+        raise InputError("missing: the DEM creep test needs the test's load and duration "
+                         "(fit-creep writes them)", key=f"{where}.load")
+    assumptions = {}
+    geometry = first.specimen or Specimen()
+    height, diameter = geometry.height_m, geometry.diameter_m
+    if height is None or diameter is None:
+        height = height or paper.SPECIMEN_HEIGHT
+        diameter = diameter or paper.SPECIMEN_DIAMETER
+        assumptions["specimen"] = (
+            f"the creep files give no specimen_height_m / specimen_diameter_m: the paper's "
+            f"{height * 1e3:g} x {diameter * 1e3:g} mm cylinder")
+    density = p.fruit.density.value if p.fruit and p.fruit.density else None
+    if density is None:
+        density = paper.DENSITY_ASSUMED
+        assumptions["density"] = (f"no fruit density in params (fruit.density): "
+                                  f"{density:g} kg/m^3, a whole peach's")
+    for text in assumptions.values():
+        warnings.warn(f"calibrate-dem assumes {text}", PeachcalWarning, stacklevel=2)
+    duration = max(e.load.duration_s for e in entries if e.load is not None)
+    return CreepSpecimen(force=float(first.load.force_N), duration=float(duration),
+                         height=float(height), diameter=float(diameter),
+                         density=float(density)), assumptions
 
 
 def calibrate_dem(params, *, dt=None, target=TARGET_RMSE_REL, max_evaluations=200):
     """Iterate the DEM inputs until the DEM creep curve overlays the fitted curve."""
     start = wallclock.perf_counter()
-    model, fitted = _creep_target(params["creep"])
-    specimen = specimen_from_params(params)
+    specimen, _ = specimen_from_params(params)
+    model, fitted = _creep_target(as_params(params).creep)
     dt = specimen.duration / CALIBRATION_STEPS if dt is None else dt
     times = np.linspace(0.0, specimen.duration, N_TIMES + 1)[1:]
     goal = specimen.force * creep_compliance(model, fitted, times)
@@ -194,15 +212,16 @@ def dem_sections(result, params):
     The standard error of each DEM input is that of the fitted parameter it started
     from, scaled by the calibration's ratio (the mapping is linear to first order).
     """
-    creep = params["creep"]["parameters"]
+    p = as_params(params)
+    creep = p.creep.parameters
     dem = {"model": result.model, "representation": REPRESENTATION}
     for name, value in result.inputs.items():
         source = creep[DEM_INPUTS[result.model][name]]
         ratio = value / result.initial_inputs[name]
-        stderr = None if source.get("stderr") is None else source["stderr"] * ratio
+        stderr = None if source.stderr is None else source.stderr * ratio
         dem[name] = {"value": value, "stderr": stderr, "unit": UNITS[name]}
-    friction = params.get("friction", {}).get("parameters", {}).get("mu")
-    dem["mu"] = ({"value": friction["value"], "stderr": friction.get("stderr"), "unit": "1",
+    friction = p.friction.parameters.mu if p.friction else None
+    dem["mu"] = ({"value": friction.value, "stderr": friction.stderr, "unit": "1",
                   "source": "fit-friction"} if friction else
                  {"value": paper.MU_PEACH, "stderr": None, "unit": "1",
                   "source": "assumption: the paper's peach friction (no friction fit in "
@@ -214,8 +233,10 @@ def dem_sections(result, params):
     dem["dt"] = {"value": result.dt, "stderr": None, "unit": "s",
                  "source": "step of the calibration runs; each scene picks its own "
                            "automatic step"}
-    specimen = specimen_from_params(params)
+    specimen, assumptions = specimen_from_params(params)
     dem["density"] = {"value": specimen.density, "stderr": None, "unit": "kg/m^3"}
+    if "density" in assumptions:
+        dem["density"]["source"] = f"assumption: {assumptions['density']}"
     calibration = {
         "iterations": result.iterations, "dem_runs": result.dem_runs,
         "rmse_rel_initial": result.rmse_rel_initial, "rmse_rel": result.rmse_rel,
@@ -224,7 +245,9 @@ def dem_sections(result, params):
                     for name, v in result.initial_inputs.items()},
         "specimen": {"force_N": specimen.force, "duration_s": specimen.duration,
                      "height_m": specimen.height, "diameter_m": specimen.diameter,
-                     "sphere_radius_m": specimen.radius},
+                     "sphere_radius_m": specimen.radius,
+                     **({"assumption": assumptions["specimen"]} if "specimen" in assumptions
+                        else {})},
         "wall_time_s": result.wall_time,
         "provenance": {"peachcal_version": __version__, "timestamp": now(),
                        "model": result.model},

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from peachcal.errors import InputError
 
-__all__ = ["dump_yaml", "emit", "read_yaml", "shipped_data_dir", "write_atomic"]
+__all__ = ["default_scene", "dump_yaml", "emit", "read_yaml", "shipped_data_dir",
+           "write_atomic"]
 
 
 def read_yaml(path, what):
@@ -24,6 +25,8 @@ def read_yaml(path, what):
     import yaml
 
     path = Path(path)
+    if "\0" in str(path):
+        raise InputError("a file name cannot hold a NUL character", file=repr(str(path)))
     if path.is_dir():
         raise InputError(f"is a directory, expected a {what} YAML file", file=path)
     try:

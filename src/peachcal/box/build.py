@@ -13,6 +13,7 @@ from peachcal.dem.builders import box_walls
 from peachcal.dem.contact import Material
 from peachcal.dem.scene import Scene
 from peachcal.errors import InputError
+from peachcal.params import as_params
 from peachcal.units import G0
 
 __all__ = ["CLEARANCE", "PCTS", "FruitTable", "build_box"]
@@ -43,35 +44,36 @@ class FruitTable:
 
 
 def _dem_inputs(params):
-    dem = params.get("dem")
-    if not dem:
+    """(contact inputs, density [kg/m^3]) of the fruit from a :class:`Params`."""
+    if params.dem is None:
         raise InputError("no dem section: run calibrate-dem first", key="dem")
-    inputs = {name: float(dem[name]["value"]) for name in
-              ("kn", "cn", "ks", "cs", "mu", "k_inst", "c_flow", "kn2", "cn2") if name in dem}
-    density = dem.get("density", {}).get("value") or \
-        params.get("fruit", {}).get("density", {}).get("value") or 1032.0
-    return inputs, float(density)
+    density = params.density
+    if density is None:
+        raise InputError("no fruit density: dem.density or fruit.density (calibrate-dem "
+                         "writes dem.density)", key="dem.density")
+    return params.dem.contact_inputs(), density
 
 
 def _per_fruit_scales(params, n, rng):
     """Stiffness and damping factors per fruit, drawn from the creep population
     (log-normal with its means, sds and k-b correlation)."""
-    creep = params.get("creep", {})
-    pop = creep.get("population")
-    if not pop or pop.get("n_specimens", 0) < 3:
+    pop = params.creep.population if params.creep is not None else None
+    if pop is None or pop.n_specimens < 3:
         raise InputError("per-fruit material needs a creep population of 3 or more "
                          "specimens (fit-creep with several files)", key="creep.population")
-    k, b = pop["parameters"]["k"], pop["parameters"]["b"]
-    rho = pop.get("correlation", {}).get("k", {}).get("b", 0.0)
-    s_k = math.sqrt(math.log(1 + k["cv"] ** 2))
-    s_b = math.sqrt(math.log(1 + b["cv"] ** 2))
+    k, b = pop.parameters["k"], pop.parameters["b"]
+    rho = (pop.correlation.get("k") or {}).get("b") or 0.0
+    s_k = math.sqrt(math.log(1 + k.cv ** 2))
+    s_b = math.sqrt(math.log(1 + b.cv ** 2))
     cov = np.array([[s_k**2, rho * s_k * s_b], [rho * s_k * s_b, s_b**2]])
     z = rng.multivariate_normal([-s_k**2 / 2, -s_b**2 / 2], cov, size=n)
     return np.exp(z[:, 0]), np.exp(z[:, 1])
 
 
 def build_box(config, params, seed=0, vibrating=True):
-    """The DEM scene of the box and its fruit table."""
+    """The DEM scene of the box and its fruit table (``params``: a params document or
+    :class:`Params`)."""
+    params = as_params(params)
     rng = np.random.default_rng(seed)
     inputs, density = _dem_inputs(params)
     nx, ny, nl = config.columns, config.rows, config.layers

@@ -58,7 +58,7 @@ from peachcal.box.trace import trace
 from peachcal.errors import InputError
 from peachcal.files import dump_yaml, write_atomic
 from peachcal.paper import TOLERANCE_MM
-from peachcal.params import merge_params
+from peachcal.params import as_params, merge_params
 
 __all__ = ["PROBE_CN_FACTOR", "close_loop"]
 
@@ -98,7 +98,7 @@ def close_loop(params, measured_path, config, out_dir, *, seed=0, calibrate_on=N
     after_s = float(measured.attrs["metadata"].get("measured_after_s", 0.0) or 0.0)
     durations, calibrate_on, held_out = _check_durations(measured, calibrate_on,
                                                          measured_path)
-    if not (params.get("dem") or {}).get("kn"):
+    if as_params(params).dem is None:
         raise InputError("no dem section: run calibrate-dem first", key="dem")
     config = copy.deepcopy(config)
     config.snapshots = durations
@@ -211,7 +211,8 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
     before = observable(before_dir, params, after_s)
     under_load = before.assign(deformation_mm=before.under_load_mm)
     # 2. residual and trace
-    c_before = float(((params.get("dem") or {}).get("c_flow") or {}).get("value") or 0.0)
+    dem = as_params(params).dem
+    c_before = dem.value("c_flow")
     traced = trace(kind, measured, before, measured_after_s=after_s, retardation_s=tau,
                    model_has_flow=c_before > 0)
     doc = {
@@ -224,7 +225,7 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
         "tolerance_mm": TOLERANCE_MM, "peachcal_version": __version__,
         "scene": {"name": config.name, "material": config.material,
                   "diameters": config.diameters, "settle_s": config.settle},
-        "before": {"model": (params.get("dem") or {}).get("model", "kv"), "run": before_source,
+        "before": {"model": dem.model, "run": before_source,
                    **errors(kind, measured, before, calibrate_on, held_out)},
         "paper_comparison": errors(kind, measured, under_load, calibrate_on, held_out),
         "residual": {k: traced[k] for k in ("growth", "model_growth", "residual_rms_mm",
@@ -245,7 +246,7 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
     else:
         # twice the model's flow, or a size from its dashpot when it has none
         c_probe = c_before / 2 if c_before else \
-            PROBE_CN_FACTOR * float(params["dem"]["cn"]["value"])
+            PROBE_CN_FACTOR * dem.cn.value
         probe_name = "flow_probe"
     probe_dir = run(probe_name, with_flow(params, c_probe, "close-loop probe"))
     probe = observable(probe_dir, params, after_s)
@@ -269,7 +270,7 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
               f"{', '.join(f'{d:g}' for d in calibrate_on)} s")
     closed = with_flow(params, c_fit, source)
     closed["dem"]["c_flow"]["stderr"] = c_se
-    closed["dem"]["model"] = "burgers" if not params["dem"].get("kn2") else "kv2+flow"
+    closed["dem"]["model"] = "burgers" if not dem.value("kn2") else "kv2+flow"
     after_dir = run("after", closed)
     after = observable(after_dir, params, after_s)
     linear = before.deformation_mm + s * (probe.deformation_mm - before.deformation_mm)

@@ -15,6 +15,7 @@ import numpy as np
 
 from peachcal.box.trace import residual_table
 from peachcal.errors import InputError
+from peachcal.params import as_params
 
 __all__ = ["creep_flow_viscosity", "fit_scale", "specimen_to_contact", "with_flow"]
 
@@ -22,11 +23,10 @@ __all__ = ["creep_flow_viscosity", "fit_scale", "specimen_to_contact", "with_flo
 def specimen_to_contact(params):
     """The calibration's factor from a creep specimen's element to a DEM contact input
     (DEM kn / creep k), or None without both."""
-    try:
-        return (float(params["dem"]["kn"]["value"])
-                / float(params["creep"]["parameters"]["k"]["value"]))
-    except (KeyError, TypeError, ZeroDivisionError):
+    p = as_params(params)
+    if p.dem is None or p.creep is None or "k" not in p.creep.parameters:
         return None
+    return p.dem.kn.value / p.creep.parameters["k"].value
 
 
 def creep_flow_viscosity(params):
@@ -36,25 +36,23 @@ def creep_flow_viscosity(params):
     The DEM calibration maps a specimen's elements onto contact inputs by one factor
     (two contacts in series: kn = 2 k, cn = 2 b); the same factor maps b_flow. Several
     flowing specimens combine by their mean flow rate (harmonic mean of b_flow)."""
-    creep = params.get("creep") or {}
     factor = specimen_to_contact(params)
     if factor is None:
         return None, "no creep k and DEM kn to map the creep fit onto the contact"
-    # one specimen: the document is the specimen's own entry
-    specimens = creep.get("specimens") or [creep]
+    creep = as_params(params).creep
+    specimens = creep.entries
     n = len(specimens)
-    if "b_flow" in (creep.get("parameters") or {}):
+    if "b_flow" in creep.parameters:
         # the population was fitted with the Burgers model
-        b_flow = float(creep["parameters"]["b_flow"]["value"])
+        b_flow = float(creep.parameters["b_flow"].value)
         source = "the population fit"
     else:
         flows, names = [], []
         for spec in specimens:
-            diag = spec.get("diagnosis") or {}
-            added = (diag.get("added_parameters") or {}).get("b_flow")
-            if "viscous-flow" in (diag.get("effects") or []) and added:
+            added = (spec.diagnosis.get("added_parameters") or {}).get("b_flow")
+            if "viscous-flow" in (spec.diagnosis.get("effects") or []) and added:
                 flows.append(float(added["value"]))
-                names.append(str(spec.get("sample_id")))
+                names.append(str(spec.sample_id))
         if not flows:
             return None, "no creep specimen shows viscous flow"
         b_flow = len(flows) / sum(1 / f for f in flows)
@@ -65,6 +63,7 @@ def creep_flow_viscosity(params):
 
 
 def with_flow(params, c_flow, source):
+    """A copy of the params document with a flow dashpot c_flow [N s/m] on the contact."""
     variant = copy.deepcopy(params)
     variant.setdefault("dem", {})["c_flow"] = {"value": float(c_flow), "stderr": None,
                                                "unit": "N s/m", "source": source}

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from peachcal.params import as_params
+
 __all__ = ["observable", "retardation_times"]
 
 
@@ -21,9 +23,9 @@ def retardation_times(run_dir, params):
     element from params counts as well)."""
     fruits = pd.read_csv(Path(run_dir) / "fruits.csv")
     tau = fruits.cn.to_numpy() / fruits.kn.to_numpy()
-    dem = params.get("dem") or {}
-    if dem.get("kn2", {}).get("value"):
-        tau = np.maximum(tau, dem["cn2"]["value"] / dem["kn2"]["value"])
+    dem = as_params(params).dem
+    if dem is not None and dem.value("kn2") > 0:
+        tau = np.maximum(tau, dem.value("cn2") / dem.value("kn2"))
     return dict(zip(range(1, len(tau) + 1), tau, strict=True))
 
 

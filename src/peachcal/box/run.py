@@ -24,6 +24,7 @@ from peachcal.box.build import build_box
 from peachcal.dem.run import Simulation
 from peachcal.errors import InputError
 from peachcal.files import write_atomic
+from peachcal.params import as_params
 
 __all__ = ["RUN_RECORD", "deformations", "fingerprint", "read_run_record", "run_box",
            "run_record"]
@@ -278,5 +279,5 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
 
 
 def _has_flow(params):
-    dem = params.get("dem") or {}
-    return bool(dem.get("c_flow", {}).get("value"))
+    dem = as_params(params).dem
+    return dem is not None and dem.value("c_flow") > 0

@@ -3,44 +3,138 @@ read into a :class:`BoxConfig` in SI; every value the paper does not give is an
 assumption in the file, with its reason. Also the measured acceleration trace of a
 ``trace`` excitation (``time_s, accel_m_s2``)."""
 
-import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from peachcal import paper
 from peachcal.errors import InputError
 from peachcal.files import read_yaml
 from peachcal.lab.load import read_table
+from peachcal.params import input_error
 
-__all__ = ["BoxConfig", "load_scene", "read_acceleration_trace"]
+__all__ = ["BoxConfig", "SceneFile", "load_scene", "read_acceleration_trace"]
+
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+
+
+class Layout(_Section):
+    columns: Annotated[int, Field(ge=1)] = 3
+    rows: Annotated[int, Field(ge=1)] = 4
+    layers: Annotated[int, Field(ge=1)] = 2
+
+
+class BoxWall(_Section):
+    """The wooden box's contact (the paper's values)."""
+
+    kn_N_m: NonNegative = paper.BOX_STIFFNESS
+    cn_N_s_m: NonNegative = 0.0
+    mu: NonNegative = paper.MU_WOOD
+    density_kg_m3: Positive = paper.BOX_DENSITY
+
+
+class BoxSection(_Section):
+    layout: Layout = Layout()
+    wall: BoxWall = BoxWall()
+
+
+class FruitSection(_Section):
+    diameter_mean_m: Positive = paper.DIAMETER_MEAN
+    diameter_cv: Annotated[float, Field(ge=0, lt=0.3)] = paper.DIAMETER_CV
+    diameters: Literal["fixed", "sampled"] = "fixed"
+    material: Literal["single", "per-fruit"] = "single"
+
+
+class ExcitationSection(_Section):
+    kind: Literal["sine", "trace", "none"] = "sine"
+    frequency_Hz: NonNegative = paper.EXCITATION_FREQUENCY
+    amplitude_m: NonNegative = paper.EXCITATION_AMPLITUDE
+    trace_csv: str | None = None
+
+
+class RunSection(_Section):
+    settle_s: NonNegative = 300.0
+    snapshots_s: list[Positive] = Field(default_factory=lambda: list(paper.DURATIONS))
+    checkpoint_every_s: Positive = 600.0
+
+    @field_validator("snapshots_s")
+    @classmethod
+    def _increasing(cls, snapshots):
+        if not snapshots or sorted(snapshots) != snapshots or len(set(snapshots)) < len(
+                snapshots):
+            raise ValueError(f"snapshot times must be positive and increasing, got {snapshots}")
+        return snapshots
+
+
+class SceneFile(_Section):
+    """The schema of a scene file: every key with its unit in the name, its bounds and
+    its default (the paper's value where it gives one)."""
+
+    scene: str | None = None
+    source: str = ""
+    box: BoxSection = BoxSection()
+    fruit: FruitSection = FruitSection()
+    excitation: ExcitationSection = ExcitationSection()
+    run: RunSection = RunSection()
+    assumptions: dict[str, str] = Field(default_factory=dict)
+
+
+_KNOWN = {"": tuple(SceneFile.model_fields), "box": tuple(BoxSection.model_fields),
+          "box.layout": tuple(Layout.model_fields), "box.wall": tuple(BoxWall.model_fields),
+          "fruit": tuple(FruitSection.model_fields),
+          "excitation": tuple(ExcitationSection.model_fields),
+          "run": tuple(RunSection.model_fields)}
 
 
 @dataclass
 class BoxConfig:
-    """A box scene in SI, read from a scene file."""
+    """A box scene in SI, read from a scene file (:func:`load_scene`; the defaults are
+    those of :class:`SceneFile`). Callers may change the run's fields (snapshots,
+    settle, material, diameters) before a run."""
 
-    columns: int = 3
-    rows: int = 4
-    layers: int = 2
-    wall_kn: float = 9840.0
-    wall_cn: float = 0.0
-    wall_mu: float = 0.837
-    wall_density: float = 514.18
-    diameter_mean: float = 0.05911
-    diameter_cv: float = 0.03
-    diameters: str = "fixed"
-    material: str = "single"
-    excitation: str = "sine"
-    frequency: float = 12.0
-    amplitude: float = 0.001
-    trace_csv: str | None = None
-    settle: float = 300.0
-    snapshots: list = field(default_factory=lambda: [3600.0, 5400.0, 7200.0])
-    checkpoint_every: float = 600.0
+    columns: int
+    rows: int
+    layers: int
+    wall_kn: float
+    wall_cn: float
+    wall_mu: float
+    wall_density: float
+    diameter_mean: float
+    diameter_cv: float
+    diameters: str
+    material: str
+    excitation: str
+    frequency: float
+    amplitude: float
+    trace_csv: str | None
+    settle: float
+    snapshots: list
+    checkpoint_every: float
     name: str = "box"
     assumptions: dict = field(default_factory=dict)
     source: str = ""
+
+    @classmethod
+    def from_file(cls, scene, name):
+        b, f, e, r = scene.box, scene.fruit, scene.excitation, scene.run
+        return cls(columns=b.layout.columns, rows=b.layout.rows, layers=b.layout.layers,
+                   wall_kn=b.wall.kn_N_m, wall_cn=b.wall.cn_N_s_m, wall_mu=b.wall.mu,
+                   wall_density=b.wall.density_kg_m3, diameter_mean=f.diameter_mean_m,
+                   diameter_cv=f.diameter_cv, diameters=f.diameters, material=f.material,
+                   excitation=e.kind, frequency=e.frequency_Hz, amplitude=e.amplitude_m,
+                   trace_csv=e.trace_csv, settle=r.settle_s,
+                   snapshots=[float(t) for t in r.snapshots_s],
+                   checkpoint_every=r.checkpoint_every_s, name=scene.scene or name,
+                   assumptions=dict(scene.assumptions), source=scene.source)
 
     @property
     def duration(self):
@@ -50,94 +144,32 @@ class BoxConfig:
         return asdict(self)
 
 
-def _get(doc, path, key, kind, default=None, *, required=False):
-    node = doc
-    parts = key.split(".")
-    for part in parts:
-        if not isinstance(node, dict) or part not in node:
-            if required:
-                raise InputError("missing", file=path, key=key)
-            return default
-        node = node[part]
-    if node is None:
-        return default
-    if kind is float:
-        if isinstance(node, bool) or not isinstance(node, int | float) or not math.isfinite(node):
-            raise InputError(f"expected a number, got {node!r}", file=path, key=key)
-        return float(node)
-    if kind is int:
-        if isinstance(node, bool) or not isinstance(node, int) or node < 1:
-            raise InputError(f"expected a positive integer, got {node!r}", file=path, key=key)
-        return node
-    if kind is str and not isinstance(node, str):
-        raise InputError(f"expected text, got {node!r}", file=path, key=key)
-    return node
-
-
-def _choice(value, allowed, path, key):
-    if value not in allowed:
-        raise InputError(f"{value!r}: expected one of {', '.join(allowed)}", file=path, key=key)
-    return value
-
-
 def load_scene(path):
-    """Read and check a scene file; InputError names the key."""
+    """Read and check a scene file; InputError names the file and the key. A trace
+    excitation's file is read here (relative paths from the scene file's folder), so
+    that a missing or bad trace fails before any run."""
     path = Path(path)
     doc = read_yaml(path, "scene")
+    if doc is None:
+        doc = {}
     if not isinstance(doc, dict):
         raise InputError("expected a YAML mapping", file=path)
-    known = {"scene", "source", "box", "fruit", "excitation", "run", "assumptions"}
-    for key in doc:
-        if key not in known:
-            raise InputError(f"unknown section: expected {', '.join(sorted(known))}",
-                             file=path, key=str(key))
-    c = BoxConfig(name=str(doc.get("scene", path.stem)), source=str(doc.get("source", "")))
-    c.columns = _get(doc, path, "box.layout.columns", int, c.columns)
-    c.rows = _get(doc, path, "box.layout.rows", int, c.rows)
-    c.layers = _get(doc, path, "box.layout.layers", int, c.layers)
-    c.wall_kn = _get(doc, path, "box.wall.kn_N_m", float, c.wall_kn)
-    c.wall_cn = _get(doc, path, "box.wall.cn_N_s_m", float, c.wall_cn)
-    c.wall_mu = _get(doc, path, "box.wall.mu", float, c.wall_mu)
-    c.wall_density = _get(doc, path, "box.wall.density_kg_m3", float, c.wall_density)
-    c.diameter_mean = _get(doc, path, "fruit.diameter_mean_m", float, c.diameter_mean)
-    c.diameter_cv = _get(doc, path, "fruit.diameter_cv", float, c.diameter_cv)
-    c.diameters = _choice(_get(doc, path, "fruit.diameters", str, c.diameters),
-                          ("fixed", "sampled"), path, "fruit.diameters")
-    c.material = _choice(_get(doc, path, "fruit.material", str, c.material),
-                         ("single", "per-fruit"), path, "fruit.material")
-    c.excitation = _choice(_get(doc, path, "excitation.kind", str, c.excitation),
-                           ("sine", "trace", "none"), path, "excitation.kind")
-    c.frequency = _get(doc, path, "excitation.frequency_Hz", float, c.frequency)
-    c.amplitude = _get(doc, path, "excitation.amplitude_m", float, c.amplitude)
-    c.trace_csv = _get(doc, path, "excitation.trace_csv", str, None)
-    c.settle = _get(doc, path, "run.settle_s", float, c.settle)
-    c.checkpoint_every = _get(doc, path, "run.checkpoint_every_s", float, c.checkpoint_every)
-    snaps = _get(doc, path, "run.snapshots_s", list, c.snapshots)
-    if not isinstance(snaps, list) or not snaps:
-        raise InputError("expected a non-empty list of times", file=path, key="run.snapshots_s")
-    c.snapshots = [_get({"s": s}, path, "s", float) for s in snaps]
-    for key, value, low in (("fruit.diameter_mean_m", c.diameter_mean, 0.0),
-                            ("box.wall.kn_N_m", c.wall_kn, -1.0),
-                            ("excitation.frequency_Hz", c.frequency, -1.0),
-                            ("run.settle_s", c.settle, -1.0),
-                            ("run.checkpoint_every_s", c.checkpoint_every, 0.0)):
-        if not value > low or (low == -1.0 and value < 0):
-            raise InputError(f"must be {'positive' if low == 0.0 else '>= 0'}, got {value!r}",
-                             file=path, key=key)
-    if not 0 <= c.diameter_cv < 0.3:
-        raise InputError(f"must be within 0-0.3, got {c.diameter_cv!r}", file=path,
-                         key="fruit.diameter_cv")
-    if any(s <= 0 for s in c.snapshots) or sorted(c.snapshots) != c.snapshots:
-        raise InputError("snapshot times must be positive and increasing", file=path,
-                         key="run.snapshots_s")
-    if c.excitation == "trace":
-        if c.trace_csv is None:
+    try:
+        scene = SceneFile.model_validate(doc)
+    except ValidationError as exc:
+        raise input_error(exc, path, known=_KNOWN) from None
+    config = BoxConfig.from_file(scene, path.stem)
+    if config.excitation == "sine" and config.amplitude > 0 and not config.frequency > 0:
+        raise InputError("a sine excitation needs a positive frequency", file=path,
+                         key="excitation.frequency_Hz")
+    if config.excitation == "trace":
+        if config.trace_csv is None:
             raise InputError("a trace excitation needs trace_csv", file=path,
                              key="excitation.trace_csv")
-        trace = Path(c.trace_csv)
-        c.trace_csv = str(trace if trace.is_absolute() else (path.parent / trace))
-    c.assumptions = dict(doc.get("assumptions") or {})
-    return c
+        trace = Path(config.trace_csv)
+        config.trace_csv = str(trace if trace.is_absolute() else (path.parent / trace))
+        read_acceleration_trace(config.trace_csv)
+    return config
 
 
 def read_acceleration_trace(path):

@@ -42,6 +42,8 @@ class Table:
 def read_text(path):
     """(path, sha256, text) of a UTF-8 file; InputError when it is not one."""
     path = Path(path)
+    if "\0" in str(path):
+        raise InputError("a file name cannot hold a NUL character", file=repr(str(path)))
     if path.is_dir():
         raise InputError("is a directory, expected a CSV file", file=path)
     try:

@@ -1,0 +1,224 @@
+"""Every command, every bad input: one line on stderr naming the file, line or key and
+what is wrong, exit status 2, no traceback, nothing left behind; files others can read;
+warnings that reach the user once; a start-up that loads no numerical library."""
+
+import json
+import os
+import stat
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from peachcal.files import dump_yaml
+from tests.population import calibrated_population
+
+
+def peachcal(*args, cwd=None, umask=None):
+    def preexec():
+        if umask is not None:
+            os.umask(umask)
+
+    return subprocess.run([sys.executable, "-m", "peachcal.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, timeout=300,
+                          preexec_fn=preexec)
+
+
+def assert_bad_input(result, *fragments):
+    """Exit 2, one line on stderr that holds every fragment, no traceback."""
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    lines = [line for line in result.stderr.splitlines()
+             if not line.startswith("peachcal: warning:")]
+    assert len(lines) == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+
+
+@pytest.fixture(scope="module")
+def params():
+    return calibrated_population(0, 0.1)
+
+
+@pytest.fixture
+def params_file(tmp_path, params):
+    path = tmp_path / "params.yaml"
+    path.write_text(dump_yaml(params))
+    return path
+
+
+@pytest.fixture
+def short_scene(tmp_path, data_dir):
+    """The shipped scene on a 1 x 1 x 2 box with a short settle and snapshot."""
+    doc = yaml.safe_load((data_dir / "scenes" / "pinto2018.yaml").read_text())
+    doc["box"]["layout"] = {"columns": 1, "rows": 1, "layers": 2}
+    doc["run"] = {"settle_s": 5.0, "snapshots_s": [2.0, 4.0], "checkpoint_every_s": 1.0}
+    path = tmp_path / "scene.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def _edited(path, change):
+    doc = yaml.safe_load(path.read_text())
+    change(doc)
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_negative_damping_in_params_is_named_and_leaves_no_run_folder(tmp_path, params_file,
+                                                                     short_scene):
+    _edited(params_file, lambda d: d["dem"]["cn"].update(value=-5.0))
+    r = peachcal("simulate-box", params_file, "--scene", short_scene, "--out", tmp_path / "run")
+    assert_bad_input(r, "params.yaml", "[dem.cn.value]", "-5")
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(("change", "key"), [
+    (lambda d: d["excitation"].update(amplitude_m=-0.001), "excitation.amplitude_m"),
+    (lambda d: d["run"].update(snapshots_s=[4.0, 2.0]), "run.snapshots_s"),
+    (lambda d: d["fruit"].update(diameter_mean_m="big"), "fruit.diameter_mean_m"),
+    (lambda d: d["box"]["wall"].update(kn_N_m=float("nan")), "box.wall.kn_N_m"),
+    (lambda d: d["box"].update(lid=True), "box.lid"),
+])
+def test_bad_scene_values_are_named(tmp_path, params_file, short_scene, change, key):
+    _edited(short_scene, change)
+    r = peachcal("simulate-box", params_file, "--scene", short_scene, "--out", tmp_path / "run")
+    assert_bad_input(r, "scene.yaml", f"[{key}]")
+    assert not (tmp_path / "run").exists()
+
+
+def test_missing_trace_file_fails_before_the_run(tmp_path, params_file, short_scene):
+    _edited(short_scene, lambda d: d["excitation"].update(kind="trace",
+                                                         trace_csv="no_such_trace.csv"))
+    r = peachcal("simulate-box", params_file, "--scene", short_scene, "--out", tmp_path / "run")
+    assert_bad_input(r, "no_such_trace.csv", "no such file")
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.fixture
+def finished_run(tmp_path, params_file, short_scene):
+    run = tmp_path / "run"
+    r = peachcal("simulate-box", params_file, "--scene", short_scene, "--out", run, "--quiet")
+    assert r.returncode == 0, r.stderr
+    return run
+
+
+@pytest.mark.parametrize(("content", "fragment"), [
+    ("{not json", "corrupt run.json"),
+    ("[1, 2]", "expected a JSON object"),
+    ('{"params": {}}', "missing scene_file"),
+])
+def test_resume_refuses_a_corrupt_or_foreign_run_json(finished_run, content, fragment):
+    (finished_run / "run.json").write_text(content)
+    assert_bad_input(peachcal("simulate-box", "--resume", finished_run), "run.json", fragment)
+
+
+def test_resume_refuses_a_changed_scene_and_a_foreign_checkpoint(tmp_path, finished_run,
+                                                                 params_file, short_scene):
+    record = json.loads((finished_run / "run.json").read_text())
+    # a checkpoint from a run of another scene, copied in
+    other_scene = tmp_path / "other.yaml"
+    other_scene.write_text(short_scene.read_text().replace("columns: 1", "columns: 2"))
+    other = tmp_path / "other_run"
+    assert peachcal("simulate-box", params_file, "--scene", other_scene, "--out", other,
+                    "--quiet").returncode == 0
+    (finished_run / "checkpoint.npz").write_bytes((other / "checkpoint.npz").read_bytes())
+    assert_bad_input(peachcal("simulate-box", "--resume", finished_run), "checkpoint.npz",
+                     "another run")
+    # the scene file edited since the run started
+    short_scene.write_text(short_scene.read_text() + "\n# edited\n")
+    assert record["scene_sha256"]
+    assert_bad_input(peachcal("simulate-box", "--resume", finished_run), "[scene_sha256]",
+                     "changed")
+    assert_bad_input(peachcal("simulate-box", "--resume", tmp_path / "nowhere"),
+                     "no such run folder")
+
+
+def test_validate_and_close_loop_refuse_measurements_that_match_no_fruit(
+        tmp_path, finished_run, params_file, short_scene, write):
+    wrong_duration = write("m.csv", "duration_s,pct,layer,position,deformation_mm\n"
+                                    "3600,PCT1,1,1,0.5\n")
+    assert_bad_input(peachcal("validate", finished_run, "--measured", wrong_duration),
+                     "m.csv", "[duration_s]")
+    wrong_fruit = write("f.csv", "duration_s,pct,layer,position,deformation_mm\n"
+                                 "4,PCT1,1,7,0.5\n")
+    r = peachcal("close-loop", params_file, "--scene", short_scene, "--measured", wrong_fruit,
+                 "--out", tmp_path / "loop")
+    assert_bad_input(r, "f.csv", "[position]", "not a contact point")
+    assert not (tmp_path / "loop").exists()
+    assert not list(tmp_path.glob(".loop*"))
+
+
+def test_bad_params_for_calibrate_dem_is_named_and_writes_nothing(tmp_path, params_file):
+    _edited(params_file, lambda d: d["creep"]["parameters"]["k"].update(value=True))
+    out = tmp_path / "out.yaml"
+    assert_bad_input(peachcal("calibrate-dem", params_file, "--out", out),
+                     "[creep.parameters.k.value]")
+    assert not out.exists()
+
+
+def test_outputs_honour_the_umask(tmp_path, data_dir, params_file, short_scene):
+    out, plot = tmp_path / "p.yaml", tmp_path / "creep.png"
+    r = peachcal("fit-creep", data_dir / "creep" / "S01.csv", "--out", out, "--plot", plot,
+                 umask=0o022)
+    assert r.returncode == 0, r.stderr
+    run = tmp_path / "run"
+    r = peachcal("simulate-box", params_file, "--scene", short_scene, "--out", run, "--quiet",
+                 umask=0o022)
+    assert r.returncode == 0, r.stderr
+    val = tmp_path / "v.yaml"
+    ranges = tmp_path / "r.csv"
+    ranges.write_text("duration_s,pct,exp_min_mm,exp_max_mm\n4,PCT1,0.1,0.9\n")
+    r = peachcal("validate", run, "--measured", ranges, "--out", val, umask=0o022)
+    assert r.returncode == 0, r.stderr
+    files = [out, plot, val, *[p for p in run.iterdir() if p.is_file()]]
+    assert len(files) >= 8
+    for path in files:
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644, path
+
+
+def test_a_warning_reaches_the_user_once(tmp_path, params_file, short_scene):
+    _edited(params_file, lambda d: d.setdefault("fruit", {}).update(
+        density={"value": 132.0, "stderr": None, "unit": "kg/m^3"}))
+    r = peachcal("simulate-box", params_file, "--scene", short_scene, "--out", tmp_path / "run",
+                 "--quiet")
+    assert r.returncode == 0, r.stderr
+    warnings = [line for line in r.stderr.splitlines() if "132 kg/m^3" in line]
+    assert len(warnings) == 1 and warnings[0].startswith("peachcal: warning:")
+
+
+def test_calibration_records_the_assumptions_it_makes(params):
+    from peachcal.calibrate import calibrate_dem, dem_sections
+    from peachcal.errors import PeachcalWarning
+
+    doc = {"creep": params["creep"]}  # no fruit density
+    with pytest.warns(PeachcalWarning, match="no fruit density"):
+        sections = dem_sections(calibrate_dem(doc), doc)
+    assert sections["dem"]["density"]["source"].startswith("assumption:")
+    broken = {"creep": {k: v for k, v in params["creep"]["specimens"][0].items()
+                        if k != "load"}}
+    from peachcal.errors import InputError
+
+    with pytest.raises(InputError, match="load"):
+        calibrate_dem(broken)
+
+
+def test_help_imports_no_numerical_library():
+    code = ("import sys, peachcal.cli\n"
+            "try:\n    peachcal.cli.main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "heavy = [m for m in ('numpy', 'numba', 'matplotlib', 'scipy', 'pandas', "
+            "'statsmodels', 'lmfit', 'pydantic') if m in sys.modules]\n"
+            "print('heavy:', ','.join(heavy))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1].strip() == "heavy:", r.stdout
+
+
+def test_a_fresh_run_left_by_a_failure_is_removed(tmp_path, params_file, short_scene):
+    # a step above the stability limit fails at once: nothing is left behind
+    r = peachcal("simulate-box", params_file, "--scene", short_scene, "--out", tmp_path / "run",
+                 "--dt", "1000")
+    assert_bad_input(r, "stability limit")
+    assert not (tmp_path / "run").exists()
