@@ -1,6 +1,6 @@
 """The paper's box, 7200 s of 12 Hz vibration: peachcal's wall time, and YADE's.
 
-    python benchmarks/bench_box.py [--quick]
+    python benchmarks/bench_box.py [--quick] [--no-yade]
 
 Pipeline on the shipped data (fit-creep on all specimens, fit-friction,
 calibrate-dem), then simulate-box on data/scenes/pinto2018.yaml: prints the wall
@@ -9,8 +9,10 @@ second. Against YADE 2023.02a, same scene from the same settled state, measured 
 this run on one thread: its throughput at the paper's dt (8e-6 s), at a stable dt
 (2e-6 s) and at a converged one (1e-6 s), the ratios (target >= 100x against the
 paper's dt), and the per-fruit overlap agreement with YADE over a common window
-(default 10 s; target within 2 %). --quick shortens the vibration to 600 s and
-the windows.
+(default 10 s; target within 2 %). Also the cost per step [us] and the energy
+ledger (docs/dem.md, "Energy ledger") over the common window: peachcal's own run of
+it from the settled state, as run_box keeps no ledger in its summary. --quick shortens
+the vibration to 600 s and the windows; --no-yade skips the YADE runs.
 Printed, never asserted.
 """
 
@@ -42,6 +44,7 @@ def overlaps(packed, n_lower):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--no-yade", action="store_true")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     params = LabPipeline().params
@@ -49,21 +52,28 @@ def main():
     if args.quick:
         config.snapshots = [600.0]
     with tempfile.TemporaryDirectory() as tmp:
-        summary = run_box(params, config, Path(tmp) / "run", figures=False)
+        summary = run_box(params, config, Path(tmp) / "run")
+        # the energy ledger of the whole vibration: it restarts at the hand-over from
+        # settling, and the last checkpoint holds the final state
+        packed = build_box(config, params, vibrating=True)[0].pack()
+        with np.load(Path(tmp) / "run" / "checkpoint.npz") as data:
+            packed.restore({name: data[name] for name in packed.STATE_FIELDS})
+        run_ledger = packed.ledger()
     vib = config.duration
     vib_steps = round(vib / summary["dt_s"])
     rate = summary["sim_time_s"] / summary["wall_time_s"]
     print(f"peachcal: {summary['sim_time_s']:g} sim-s ({config.settle:g} s settling + {vib:g} s "
           f"vibration) in {summary['wall_time_s']:.1f} s wall (target <= 60 s), "
           f"{summary['steps']} steps, dt {summary['dt_s']:.3g} s (vibration ~{vib_steps} steps), "
-          f"{rate:.0f} sim-s/s, {summary['steps'] / summary['wall_time_s']:.3g} steps/s")
+          f"{rate:.0f} sim-s/s, {summary['steps'] / summary['wall_time_s']:.3g} steps/s, "
+          f"{1e6 * summary['wall_time_s'] / summary['steps']:.2f} us/step")
+    print(f"          energy ledger over the {vib:g} s of vibration: work in "
+          f"{run_ledger['work_in_J']:.4g} J, dissipated {run_ledger['dissipated_J']:.4g} J, "
+          f"scheme {run_ledger['scheme_J']:.4g} J, change {run_ledger['change_J']:.4g} J, "
+          f"balance {run_ledger['balance_rel']:.2e} of the work")
     final = summary["snapshots"][f"{vib:g}"]
     print("          deformations at the end: " + ", ".join(
         f"{pct} {v['min_mm']:.3f}-{v['max_mm']:.3f} mm" for pct, v in final.items()))
-    if yade_executable() is None:
-        print("yade not installed: no peer figures")
-        return
-
     # the same settled state for both engines, then a common window of vibration
     settle_scene, table = build_box(config, params, vibrating=False)
     settle = Simulation(settle_scene)
@@ -77,6 +87,15 @@ def main():
     ours.run_until(window)
     ours_rate = window / (time.perf_counter() - start)
     mine = overlaps(ours.packed, n_lower)
+    ledger = ours.ledger()
+    print(f"energy ledger over {window:g} s of vibration from the settled positions "
+          f"({ours.steps} steps, {1e6 * ours.wall_time / ours.steps:.2f} us/step): work in "
+          f"{ledger['work_in_J']:.4g} J, dissipated {ledger['dissipated_J']:.4g} J, scheme "
+          f"{ledger['scheme_J']:.4g} J, change {ledger['change_J']:.4g} J, balance "
+          f"{ledger['balance_rel']:.2e} of the work")
+    if args.no_yade or yade_executable() is None:
+        print("no YADE run" if args.no_yade else "yade not installed: no peer figures")
+        return
     # 2e-6 s is stable for the stacked pair (explicit limit 2 m_eff/C = 2.9e-6 s) but
     # drifts; 1e-6 s is YADE converged (it agrees with 5e-7 s to 1e-9)
     for dt, label in ((PAPER_DT, "paper's dt"), (2e-6, "stable dt"), (1e-6, "converged dt")):

@@ -23,6 +23,7 @@ That is O(n^2) in memory and detection, right for the tens of fruits of a box.
 """
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
@@ -232,27 +233,75 @@ def _solve(u, rhs, dt, n_s, mass_dof, free, diag, active, n_active, slot_a, slot
 
 
 @njit(cache=True)
-def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ext_force,
-            gravity, w_point, w_normal, w_kind, w_amp, w_freq, w_phase, w_tab_t, w_tab_v,
-            w_tab_n, w_mass, w_s, w_sdot, mat_s, mat_w, law_index, laws, slot_a, slot_b,
-            slot_wall, state, shear, delta2, dflow, fprev, u_prev, energy, counters):
+def _kinetic_potential(vel, angvel, pos, mass, inertia, gravity, w_kind, w_mass, w_normal,
+                       w_s, w_sdot):
+    """Kinetic and gravitational potential energy of spheres and loaded walls [J]."""
+    kinetic = 0.0
+    potential = 0.0
+    for i in range(pos.shape[0]):
+        for d in range(3):
+            kinetic += 0.5 * mass[i] * vel[i, d] ** 2 + 0.5 * inertia[i] * angvel[i, d] ** 2
+            potential -= mass[i] * gravity[d] * pos[i, d]
+    for j in range(w_kind.shape[0]):
+        if w_kind[j] == LOADED:
+            kinetic += 0.5 * w_mass[j] * w_sdot[j] ** 2
+            g_n = (gravity[0] * w_normal[j, 0] + gravity[1] * w_normal[j, 1]
+                   + gravity[2] * w_normal[j, 2])
+            potential -= w_mass[j] * g_n * w_s[j]
+    return kinetic, potential
+
+
+@njit(cache=True)
+def _kv2_energy(laws, slot_law, delta2):
+    """Energy of the second KV elements' springs over all slots [J]."""
+    e = 0.0
+    for c in range(delta2.shape[0]):
+        kn2 = laws[slot_law[c], KN2]
+        if kn2 > 0.0 and delta2[c] != 0.0:
+            e += 0.5 * kn2 * delta2[c] ** 2
+    return e
+
+
+#: the kernel's inputs, grouped; built in one place (scene.PackedScene.kernel_inputs)
+Bodies = namedtuple("Bodies", "pos vel angvel radius mass inertia free ext_force")
+Walls = namedtuple("Walls", "point normal kind amp freq phase tab_t tab_v tab_n mass s sdot")
+Laws = namedtuple("Laws", "mat_s mat_w law_index table")
+Slots = namedtuple("Slots", "a b wall state shear delta2 dflow fprev")
+Clock = namedtuple("Clock", "time gravity u_prev energy counters")
+
+# the energy record (docs/dem.md, "Energy ledger"): energies after the last call [J], then
+# the ledger since its start: work put in, physical dissipation, the scheme's own
+# dissipation, the mechanical energy at the start and whether that start is recorded
+E_KINETIC, E_ELASTIC, E_POTENTIAL, E_WORK, E_DISSIPATED, E_SCHEME, E_START, E_STARTED = range(8)
+N_ENERGY = 8
+
+
+@njit(cache=True)
+def advance(n_steps, dt, bodies, walls, laws_in, slots, clock):
     """Advance the scene ``n_steps`` steps of ``dt`` [s] in place.
 
-    time : (2,) current time and the last step [s]; pos, vel, angvel : (n, 3); radius,
-    mass, inertia : (n,); free : (6 n + nw,) 1 for a free DOF, 0 for a blocked one (held at zero
-    velocity); ext_force : (n, 3) constant loads [N]; gravity : (3,) [m/s^2].
-    Walls: w_point, w_normal (unit, into the domain) : (nw, 3); w_kind : (nw,) FIXED,
-    SINE (w_amp (nw, 3) [m], w_freq [Hz], w_phase [rad]), TRACE (displacement table
-    w_tab_t (nw, L), w_tab_v (nw, L, 3), w_tab_n lengths) or LOADED (mass w_mass [kg],
-    load [N] along the normal in column 0 of the table, position w_s and velocity
-    w_sdot along the normal). Laws: (nl, 9) rows picked by law_index[mat_a, mat_b].
-    Slots: slot_a, slot_b, slot_wall; their state, shear force (ns, 3) [N] on a,
-    second-element overlap delta2, flow dflow [m] and last normal force fprev [N].
-    u_prev : (6 n + nw,) the DOF velocities one step back (for the warm start).
-    energy : (4,) kinetic, elastic, gravity potential [J] and work put in so far.
-    counters : (3,) steps done, CG iterations and velocity solves (state passes), in total.
+    bodies (Bodies): pos, vel, angvel (n, 3); radius, mass, inertia (n,); free (6 n + nw,)
+    1 for a free DOF, 0 for a blocked one (held at zero velocity); ext_force (n, 3)
+    constant loads [N].
+    walls (Walls): point, normal (unit, into the domain) (nw, 3); kind (nw,) FIXED, SINE
+    (amp (nw, 3) [m], freq [Hz], phase [rad]), TRACE (displacement table tab_t (nw, L),
+    tab_v (nw, L, 3), tab_n lengths) or LOADED (mass [kg], load [N] along the normal in
+    column 0 of the table, position s and velocity sdot along the normal).
+    laws_in (Laws): table (nl, 9) rows picked by law_index[mat_s[a], mat_s or mat_w[b]].
+    slots (Slots): a, b, wall; their state, shear force (ns, 3) [N] on a, second-element
+    overlap delta2, flow dflow [m] and last normal force fprev [N].
+    clock (Clock): time (2,) current time and the last step [s]; gravity (3,) [m/s^2];
+    u_prev (6 n + nw,) the DOF velocities one step back (warm start); energy (N_ENERGY,)
+    the energy record (E_* indices; all zero: the ledger starts at the next step);
+    counters (3,) steps done, CG iterations and velocity solves (state passes), in total.
     Returns OK or an error status; the state is then that of the failed step.
     """
+    pos, vel, angvel, radius, mass, inertia, free, ext_force = bodies
+    (w_point, w_normal, w_kind, w_amp, w_freq, w_phase, w_tab_t, w_tab_v, w_tab_n, w_mass,
+     w_s, w_sdot) = walls
+    mat_s, mat_w, law_index, laws = laws_in
+    slot_a, slot_b, slot_wall, state, shear, delta2, dflow, fprev = slots
+    time, gravity, u_prev, energy, counters = clock
     n_s = pos.shape[0]
     n_w = w_point.shape[0]
     n_dof = 6 * n_s + n_w
@@ -304,9 +353,16 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
     wdisp0 = np.zeros((n_w, 3))
     wdisp1 = np.zeros((n_w, 3))
     tmp2 = np.zeros(3)
+    f_used = np.zeros((n_slots, 3))  # tangential force the solve applied
 
     for step in range(n_steps):
         last = step == n_steps - 1
+        # the ledger: what this step puts in, dissipates, and loses to the scheme
+        record_start = energy[E_STARTED] == 0.0
+        work = 0.0
+        dissip = 0.0
+        scheme = 0.0
+        e_start = _kv2_energy(laws, slot_law, delta2) if record_start else 0.0
         t0 = time[0]
         t1 = t0 + dt
         # velocities live at half steps (as in leapfrog): between the velocity of the
@@ -392,8 +448,12 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                         shear[c, d] = 0.0
                 li = slot_law[c]
                 if laws[li, CN2] > 0.0 or laws[li, KN2] > 0.0:
+                    d2_old = delta2[c]
                     delta2[c] = laws[li, CN2] * delta2[c] / dt / (laws[li, CN2] / dt
                                                                   + laws[li, KN2])
+                    dd2 = delta2[c] - d2_old
+                    dissip += laws[li, CN2] * dd2 * dd2 / dt
+                    scheme += 0.5 * laws[li, KN2] * dd2 * dd2
                 continue
             rmin = radius[a] if slot_wall[c] else min(radius[a], radius[b])
             if dl > MAX_OVERLAP_SHARE * rmin:
@@ -487,13 +547,15 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
                     cs_eff[c] = 0.0
                     for d in range(3):
                         forces[c, d] = 0.0
+                        f_used[c, d] = 0.0
                     continue
                 b_eff[c] = b_full[c]
                 cs_eff[c] = laws[slot_law[c], CS] if st == STICK and not speculative[c] else 0.0
                 # explicit force on a: normal spring part and shear (elastic or slip)
                 for d in range(3):
-                    forces[c, d] = a_expl[c] * nrm[c, d] + (
-                        shear[c, d] if st == STICK and not speculative[c] else f_tan[c, d])
+                    f_used[c, d] = shear[c, d] if st == STICK and not speculative[c] \
+                        else f_tan[c, d]
+                    forces[c, d] = a_expl[c] * nrm[c, d] + f_used[c, d]
                 # prescribed wall velocity: its drag through the dashpots is known
                 if slot_wall[c] and w_kind[slot_b[c]] != LOADED:
                     vn = (vwall[c, 0] * nrm[c, 0] + vwall[c, 1] * nrm[c, 1]
@@ -565,7 +627,20 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
         counters[2] += passes
 
         # --- update: positions, contact histories, energy -----------------------------
-        work = 0.0
+        # the bodies' side of the ledger (docs/dem.md, "Energy ledger"): u_prev holds the
+        # old velocities; (M + h C) u+ = M u + h F gives dt F.u+ = dKE + |du|^2_M / 2
+        # - (1 - dt/h) u+.M du
+        p_sum = 0.0
+        q_sum = 0.0
+        for k in range(n_dof):
+            du = u[k] - u_prev[k]
+            p_sum += mass_dof[k] * u[k] * du
+            q_sum += mass_dof[k] * du * du
+        scheme += 0.5 * q_sum - (1.0 - dt / h_v) * p_sum
+        if record_start:
+            kinetic0, potential0 = _kinetic_potential(vel, angvel, pos, mass, inertia, gravity,
+                                                      w_kind, w_mass, w_normal, w_s, w_sdot)
+            e_start += kinetic0 + potential0
         for i in range(n_s):
             move2 = 0.0
             for d in range(3):
@@ -592,77 +667,126 @@ def advance(n_steps, dt, time, pos, vel, angvel, radius, mass, inertia, free, ex
             st = trial_state[c]
             w = wrel[c]
             wn = w[0] * nrm[c, 0] + w[1] * nrm[c, 1] + w[2] * nrm[c, 2]
-            fn = 0.0 if st == CLIPPED else max(a_expl[c] - b_full[c] * wn, 0.0)
+            # the force the solve applied, and the one the histories take (no pull)
+            f_solve = 0.0 if st == CLIPPED else a_expl[c] - b_full[c] * wn
+            fn = max(f_solve, 0.0)
+            dn = -dt * wn  # change of the overlap over the step
+            prescribed = slot_wall[c] and w_kind[slot_b[c]] != LOADED
+            vn_wall = 0.0
+            if prescribed:
+                vn_wall = vwall[c, 0] * nrm[c, 0] + vwall[c, 1] * nrm[c, 1] \
+                    + vwall[c, 2] * nrm[c, 2]
             if speculative[c]:
-                # closed within the step: a contact from the next step on
+                # closed within the step: a contact from the next step on; its dashpot
+                # took the approach beyond the gap
                 fprev[c] = fn
                 state[c] = STICK if fn > 0.0 else INACTIVE
-                if slot_wall[c] and w_kind[slot_b[c]] != LOADED:
-                    for d in range(3):
-                        work += dt * fn * nrm[c, d] * vwall[c, d]
+                dissip += f_solve * dn
+                work += dt * f_solve * vn_wall
                 continue
-            for d in range(3):
-                if st == STICK:
-                    shear[c, d] -= laws[slot_law[c], KS] * dt * (w[d] - wn * nrm[c, d])
-                elif st == SLIP:
+            li = slot_law[c]
+            kn, cn, ks, cs = laws[li, KN], laws[li, CN], laws[li, KS], laws[li, CS]
+            k_inst, kn2, cn2, c_flow = laws[li, K_INST], laws[li, KN2], laws[li, CN2], \
+                laws[li, C_FLOW]
+            # shear: its power on the bodies, then its history
+            s0 = shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2
+            tan_wall = 0.0
+            if st == STICK:
+                wt2 = 0.0
+                for d in range(3):
+                    wt = w[d] - wn * nrm[c, d]
+                    wt2 += wt * wt
+                    if prescribed:
+                        tan_wall += (shear[c, d] - cs * wt) * vwall[c, d]
+                    shear[c, d] -= ks * dt * wt
+                dissip += cs * wt2 * dt
+                scheme -= 0.5 * ks * dt * dt * wt2
+            elif st == SLIP:
+                slide = 0.0
+                for d in range(3):
+                    slide += f_used[c, d] * (w[d] - wn * nrm[c, d])
+                    if prescribed:
+                        tan_wall += f_used[c, d] * vwall[c, d]
                     shear[c, d] = f_tan[c, d]
-                else:
-                    shear[c, d] = 0.0
-            if st == SLIP:
                 # the slip force scaled to the final normal force
                 mag = math.sqrt(shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2)
                 if mag > 0.0:
                     for d in range(3):
-                        shear[c, d] *= laws[slot_law[c], MU] * fn / mag
-            li = slot_law[c]
-            if laws[li, CN2] > 0.0 or laws[li, KN2] > 0.0:
-                delta2[c] = (laws[li, CN2] * delta2[c] / dt + fn) / (laws[li, CN2] / dt
-                                                                     + laws[li, KN2])
-            if laws[slot_law[c], C_FLOW] > 0.0:
-                dflow[c] += dt * fn / laws[slot_law[c], C_FLOW]
+                        shear[c, d] *= laws[li, MU] * fn / mag
+                # Coulomb: the sliding work less what the shear spring keeps
+                dissip -= dt * slide
+                if ks > 0.0:
+                    s1 = shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2
+                    dissip -= 0.5 * (s1 - s0) / ks
+            else:
+                for d in range(3):
+                    shear[c, d] = 0.0
+                if ks > 0.0:
+                    dissip += 0.5 * s0 / ks  # a clipped contact drops its shear spring
+            # normal chain: main spring d1, instantaneous spring, second KV element, flow
+            d_inst0 = fprev[c] / k_inst if k_inst > 0.0 else 0.0
+            d1_0 = delta[c] - d_inst0 - delta2[c] - dflow[c]
+            d2_0 = delta2[c]
+            flow0 = dflow[c]
+            if cn2 > 0.0 or kn2 > 0.0:
+                delta2[c] = (cn2 * delta2[c] / dt + fn) / (cn2 / dt + kn2)
+            if c_flow > 0.0:
+                dflow[c] += dt * fn / c_flow
+            d_inst1 = fn / k_inst if k_inst > 0.0 else 0.0
+            d1_1 = delta[c] + dn - d_inst1 - delta2[c] - dflow[c]
+            dd1 = d1_1 - d1_0
+            dd2 = delta2[c] - d2_0
+            was_clipped = state[c] == CLIPPED
+            if st == CLIPPED:
+                # the no-tension law: a clipped contact's main spring holds no energy
+                if not was_clipped:
+                    dissip += 0.5 * kn * d1_0 * d1_0
+            else:
+                dissip += cn * dd1 * dd1 / dt
+                scheme -= 0.5 * kn * dd1 * dd1  # the explicit spring
+                if was_clipped:
+                    dissip -= 0.5 * kn * d1_0 * d1_0  # engaged again
+            if k_inst > 0.0:
+                scheme += 0.5 * (fn - fprev[c]) ** 2 / k_inst  # the implicit spring
+            dissip += cn2 * dd2 * dd2 / dt + fn * (dflow[c] - flow0)
+            scheme += 0.5 * kn2 * dd2 * dd2
+            if record_start:
+                if not was_clipped:
+                    e_start += 0.5 * kn * d1_0 * d1_0
+                if k_inst > 0.0:
+                    e_start += 0.5 * fprev[c] ** 2 / k_inst
+                if ks > 0.0:
+                    e_start += 0.5 * s0 / ks
             fprev[c] = fn
             state[c] = st
             # power of a prescribed wall on the sphere it pushes
-            if slot_wall[c] and w_kind[slot_b[c]] != LOADED:
-                for d in range(3):
-                    tot = fn * nrm[c, d] + shear[c, d]
-                    if st == STICK:
-                        tot -= laws[slot_law[c], CS] * (w[d] - wn * nrm[c, d])
-                    work += dt * tot * vwall[c, d]
+            work += dt * (f_solve * vn_wall + tan_wall)
             if not last:
                 continue
-            d_inst = fn / laws[li, K_INST] if laws[li, K_INST] > 0.0 else 0.0
-            d1 = delta[c] + dt * (-wn) - d_inst - delta2[c] - dflow[c]
-            elastic += 0.5 * laws[slot_law[c], KN] * d1 * d1
-            if laws[slot_law[c], K_INST] > 0.0:
-                elastic += 0.5 * fn * fn / laws[slot_law[c], K_INST]
-            if laws[slot_law[c], KN2] > 0.0:
-                elastic += 0.5 * laws[slot_law[c], KN2] * delta2[c] ** 2
-            if laws[slot_law[c], KS] > 0.0:
-                elastic += 0.5 * (shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2) \
-                    / laws[slot_law[c], KS]
-        energy[3] += work
+            if st != CLIPPED:
+                elastic += 0.5 * kn * d1_1 * d1_1
+            if k_inst > 0.0:
+                elastic += 0.5 * fn * fn / k_inst
+            if ks > 0.0:
+                elastic += 0.5 * (shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2) / ks
+        energy[E_WORK] += work
+        energy[E_DISSIPATED] += dissip
+        energy[E_SCHEME] += scheme
+        if record_start:
+            energy[E_START] = e_start
+            energy[E_STARTED] = 1.0
         time[0] = t1
         time[1] = dt
         counters[0] += 1
         if not last:
             continue
         # the energies are read between calls: computed on the last step only
-        kinetic = 0.0
-        potential = 0.0
-        for i in range(n_s):
-            for d in range(3):
-                kinetic += 0.5 * mass[i] * vel[i, d] ** 2 + 0.5 * inertia[i] * angvel[i, d] ** 2
-                potential -= mass[i] * gravity[d] * pos[i, d]
-        for j in range(n_w):
-            if w_kind[j] == LOADED:
-                kinetic += 0.5 * w_mass[j] * w_sdot[j] ** 2
-                g_n = (gravity[0] * w_normal[j, 0] + gravity[1] * w_normal[j, 1]
-                       + gravity[2] * w_normal[j, 2])
-                potential -= w_mass[j] * g_n * w_s[j]
-        energy[0] = kinetic
-        energy[1] = elastic
-        energy[2] = potential
+        kinetic, potential = _kinetic_potential(vel, angvel, pos, mass, inertia, gravity,
+                                                w_kind, w_mass, w_normal, w_s, w_sdot)
+        elastic += _kv2_energy(laws, slot_law, delta2)
+        energy[E_KINETIC] = kinetic
+        energy[E_ELASTIC] = elastic
+        energy[E_POTENTIAL] = potential
         if not (math.isfinite(kinetic) and math.isfinite(elastic)):
             return NONFINITE
     return OK

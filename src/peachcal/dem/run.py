@@ -4,8 +4,6 @@ balance, and raise a clear :class:`SimulationError` instead of writing garbage."
 import math
 import time as wallclock
 
-import numpy as np
-
 from peachcal.dem import kernels
 from peachcal.errors import SimulationError
 
@@ -19,7 +17,7 @@ _STATUS = {
     kernels.STEP_TOO_LARGE: "a sphere moved more than a fifth of its radius in one step",
 }
 
-#: energy may exceed its start plus the work put in by this share of its scale
+#: energy may grow beyond the work put in less the dissipation by this share of its scale
 ENERGY_GROWTH_SHARE = 0.5
 
 
@@ -38,8 +36,6 @@ class Simulation:
                                   "automatic or lower it")
         self.packed = scene.pack()
         self.wall_time = 0.0
-        self._e0 = None
-        self._scale = float(np.sum(self.packed.mass) * 9.80665 * np.max(self.packed.radius))
 
     @property
     def time(self):
@@ -56,7 +52,7 @@ class Simulation:
             return
         dt = self.dt if dt is None else dt
         start = wallclock.perf_counter()
-        status = kernels.advance(int(n_steps), dt, *self.packed.kernel_args())
+        status = kernels.advance(int(n_steps), dt, *self.packed.kernel_inputs)
         self.wall_time += wallclock.perf_counter() - start
         if status != kernels.OK:
             raise SimulationError(f"step {self.steps + 1} at t = {self.time:.6g} s: "
@@ -64,17 +60,22 @@ class Simulation:
                                   "--dt, or check the contact parameters)")
         self._check_energy()
 
+    def ledger(self):
+        """The energy ledger since the start (PackedScene.ledger)."""
+        return self.packed.ledger()
+
     def _check_energy(self):
-        e = self.packed.total_energy()
-        work = float(self.packed.energy[3])
-        if self._e0 is None:
-            self._e0 = e - work
-            return
-        scale = max(self._scale, abs(self._e0), abs(e), abs(work))
-        if e - self._e0 - work > ENERGY_GROWTH_SHARE * scale:
+        """The blow-up guard: energy created beyond the work put in less the physical
+        dissipation (the scheme's net creation, docs/dem.md "Energy ledger")."""
+        ledger = self.packed.ledger()
+        e = self.packed.energy
+        scale = max(self.packed.energy_scale, abs(ledger["work_in_J"]),
+                    abs(float(e[kernels.E_START])), abs(self.packed.total_energy()))
+        created = ledger["created_J"]
+        if not created <= ENERGY_GROWTH_SHARE * scale:
             raise SimulationError(
-                f"energy grew by {e - self._e0 - work:.3g} J beyond the work put in at "
-                f"t = {self.time:.6g} s (dt = {self.dt:.3g} s): the integration is going "
+                f"energy grew by {created:.3g} J beyond the work put in less the dissipation "
+                f"at t = {self.time:.6g} s (dt = {self.dt:.3g} s): the integration is going "
                 "wrong; lower dt")
 
     def run_until(self, t_end, chunk_steps=2000, progress=None):

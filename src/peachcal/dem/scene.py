@@ -206,17 +206,28 @@ class PackedScene:
         self.u_prev = np.zeros(6 * n + nw)
         self.u_prev[: 6 * n] = np.column_stack([self.vel, self.angvel]).reshape(-1)
         self.time = np.zeros(2)  # time [s], last step [s]
-        self.energy = np.zeros(4)
+        # energies after the last call and the ledger since its start (kernels.E_*)
+        self.energy = np.zeros(kernels.N_ENERGY)
         self.counters = np.zeros(3, np.int64)
+        #: energy scale [J]: the fruits' weight times the largest radius
+        self.energy_scale = float(np.sum(self.mass) * 9.80665 * np.max(self.radius))
+        self.kernel_inputs = self._kernel_inputs()
 
-    def kernel_args(self):
-        return (self.time, self.pos, self.vel, self.angvel, self.radius, self.mass,
-                self.inertia, self.free, self.ext_force, self.gravity, self.w_point,
-                self.w_normal, self.w_kind, self.w_amp, self.w_freq, self.w_phase,
-                self.w_tab_t, self.w_tab_v, self.w_tab_n, self.w_mass, self.w_s, self.w_sdot,
-                self.mat_s, self.mat_w, self.law_index, self.laws, self.slot_a, self.slot_b,
-                self.slot_wall, self.state, self.shear, self.delta2, self.dflow, self.fprev,
-                self.u_prev, self.energy, self.counters)
+    def _kernel_inputs(self):
+        """The kernel's inputs, grouped (kernels.Bodies, Walls, Laws, Slots, Clock): views
+        of this object's arrays, built here only. A new kernel input goes into one group
+        here and into the unpacking at the top of kernels.advance."""
+        return (
+            kernels.Bodies(self.pos, self.vel, self.angvel, self.radius, self.mass,
+                           self.inertia, self.free, self.ext_force),
+            kernels.Walls(self.w_point, self.w_normal, self.w_kind, self.w_amp, self.w_freq,
+                          self.w_phase, self.w_tab_t, self.w_tab_v, self.w_tab_n, self.w_mass,
+                          self.w_s, self.w_sdot),
+            kernels.Laws(self.mat_s, self.mat_w, self.law_index, self.laws),
+            kernels.Slots(self.slot_a, self.slot_b, self.slot_wall, self.state, self.shear,
+                          self.delta2, self.dflow, self.fprev),
+            kernels.Clock(self.time, self.gravity, self.u_prev, self.energy, self.counters),
+        )
 
     STATE_FIELDS = ("pos", "vel", "angvel", "w_s", "w_sdot", "state", "shear", "delta2",
                     "dflow", "fprev", "u_prev", "time", "energy", "counters")
@@ -226,8 +237,14 @@ class PackedScene:
         return {name: getattr(self, name).copy() for name in self.STATE_FIELDS}
 
     def restore(self, arrays):
+        """Set the evolving arrays in place. An ``energy`` of another length (the four
+        entries of older checkpoints, or a reset to np.zeros(4)) restarts the energy
+        ledger at the next step."""
         for name in self.STATE_FIELDS:
-            getattr(self, name)[...] = arrays[name]
+            value = np.asarray(arrays[name])
+            if name == "energy" and value.shape != self.energy.shape:
+                value = np.zeros_like(self.energy)
+            getattr(self, name)[...] = value
 
     def slot_of(self, a, b, wall=False):
         """Index of the contact slot between sphere a and sphere (or wall) b."""
@@ -252,8 +269,31 @@ class PackedScene:
         return float(self.fprev[self.slot_of(a, b, wall)])
 
     def total_energy(self):
-        kinetic, elastic, potential, _ = self.energy
-        return kinetic + elastic + potential
+        """Kinetic + elastic + gravitational energy after the last call [J]."""
+        e = self.energy
+        return float(e[kernels.E_KINETIC] + e[kernels.E_ELASTIC] + e[kernels.E_POTENTIAL])
+
+    def ledger(self):
+        """The energy ledger since its start (docs/dem.md, "Energy ledger") [J]:
+        work_in_J (loads, loaded platens, prescribed walls), dissipated_J (the dashpots,
+        Coulomb sliding, the no-tension clipping, speculative contacts), scheme_J (the
+        integrator's own dissipation), change_J (of kinetic + elastic + potential),
+        created_J = change - (work_in - dissipated) (the guard's figure) and balance_rel =
+        (work_in - dissipated - scheme - change) / max(|work_in|, scale), which closes to
+        round-off."""
+        e = self.energy
+        if not e[kernels.E_STARTED]:
+            return {"work_in_J": 0.0, "dissipated_J": 0.0, "scheme_J": 0.0, "change_J": 0.0,
+                    "created_J": 0.0, "balance_rel": 0.0}
+        work, dissipated, scheme = (float(e[kernels.E_WORK]), float(e[kernels.E_DISSIPATED]),
+                                    float(e[kernels.E_SCHEME]))
+        start = float(e[kernels.E_START])
+        total = self.total_energy()
+        change = total - start
+        scale = max(abs(work), self.energy_scale, abs(start), abs(total))
+        return {"work_in_J": work, "dissipated_J": dissipated, "scheme_J": scheme,
+                "change_J": change, "created_J": change - (work - dissipated),
+                "balance_rel": (work - dissipated - scheme - change) / scale}
 
 
 def _law_row(law: ContactLaw):
