@@ -173,12 +173,15 @@ def test_resume_after_a_kill_gives_the_uninterrupted_result(tmp_path, params, sc
     pd.testing.assert_frame_equal(whole, resumed)
 
 
-def _fake_run(folder, values):
+def _fake_run(folder, values, permanent=0.0):
     rows = [{"snapshot_s": 3600.0, "fruit_id": i + 1, "layer": 1, "row": i // 3 + 1,
-             "col": i % 3 + 1, "pct": "PCT1", "deformation_mm": v, "permanent_mm": 0.0}
+             "col": i % 3 + 1, "pct": "PCT1", "deformation_mm": v, "permanent_mm": permanent}
             for i, v in enumerate(values)]
     folder.mkdir()
     pd.DataFrame(rows).to_csv(folder / "deformations.csv", index=False)
+    # a Kelvin-Voigt contact of the paper's retardation time (37.1 s) on every fruit
+    pd.DataFrame({"kn": [1044.0] * len(values), "cn": [38750.0] * len(values)}).to_csv(
+        folder / "fruits.csv", index=False)
 
 
 def test_validate_metrics_by_hand(tmp_path):
@@ -208,12 +211,29 @@ def test_validate_against_the_papers_ranges(tmp_path, data_dir):
     run = tmp_path / "run"
     _fake_run(run, [0.2] + [0.6] * 11)
     doc, _ = validate(run, data_dir / "box" / "pinto2018_ranges.csv")
-    m = doc["metrics"]["PCT1"]["3600"]
+    assert doc["measured_after_s"] == 86400.0  # the paper measured 24 h after the test
+    m = doc["under_load_metrics"]["PCT1"]["3600"]  # the paper's comparison
     assert (m["sim_min_mm"], m["sim_max_mm"]) == (0.2, 0.6)
     assert not m["inside_measured_range"]
     assert m["measured_range_covered"] == pytest.approx((0.6 - 0.29) / (1.16 - 0.29))
     assert m["paper_sim_measured_range_covered"] == pytest.approx((0.96 - 0.56) / 0.87)
+    # like for like: a Kelvin-Voigt contact has recovered fully 24 h later
+    m = doc["metrics"]["PCT1"]["3600"]
+    assert (m["sim_min_mm"], m["sim_max_mm"]) == (0.0, 0.0)
+    assert m["measured_range_covered"] == 0.0
+    assert m["paper_sim_measured_range_covered"] == pytest.approx((0.96 - 0.56) / 0.87)
     assert doc["durations_not_simulated_s"] == [5400.0, 7200.0]
+
+
+def test_validate_without_fruits_csv_needs_them_only_after_the_test(tmp_path, write):
+    run = tmp_path / "run"
+    _fake_run(run, [0.5] * 12)
+    (run / "fruits.csv").unlink()
+    rows = "duration_s,pct,exp_min_mm,exp_max_mm\n3600,PCT1,0.3,0.9\n"
+    doc, _ = validate(run, write("under_load.csv", rows))
+    assert doc["metrics"]["PCT1"]["3600"]["sim_max_mm"] == 0.5
+    with pytest.raises(InputError, match=r"fruits\.csv"):
+        validate(run, write("after.csv", "# measured_after_s: 60\n" + rows))
 
 
 @pytest.mark.parametrize(("content", "fragment"), [

@@ -377,18 +377,26 @@ def validate_cmd(run_dir, measured, out, as_json, plot):
     _write_outputs(out, lambda: doc, plot, lambda: _figures().validation_figure(doc))
     emit(doc, as_json=as_json, stream=sys.stdout)
     if not as_json:
+        def text(m):
+            if doc["kind"] == "per-fruit":
+                r2 = "–" if m["r2"] is None else f"{m['r2']:.3f}"
+                return (f"R2 {r2}, RMSE {m['rmse_mm']:.3f} mm, within 0.2 mm "
+                        f"{m['share_within_0.2mm']:.0%}, under {m['share_under_0.2mm']:.0%}"
+                        f", over {m['share_over_0.2mm']:.0%}")
+            return (f"simulated {m['sim_min_mm']:.2f}-{m['sim_max_mm']:.2f} mm, "
+                    f"measured {m['exp_min_mm']:.2f}-{m['exp_max_mm']:.2f} mm, "
+                    f"{'inside' if m['inside_measured_range'] else 'NOT inside'}, "
+                    f"covers {m['measured_range_covered']:.0%} of the measured range")
+
+        under = doc.get("under_load_metrics")
+        differs = under is not None and under != doc["metrics"]
+        click.echo(f"observable: {doc['observable']}", err=True)
         for pct, per in doc["metrics"].items():
             for duration, m in per.items():
-                if doc["kind"] == "per-fruit":
-                    text = (f"R2 {m['r2']:.3f}, RMSE {m['rmse_mm']:.3f} mm, within 0.2 mm "
-                            f"{m['share_within_0.2mm']:.0%}, under {m['share_under_0.2mm']:.0%}"
-                            f", over {m['share_over_0.2mm']:.0%}")
-                else:
-                    text = (f"simulated {m['sim_min_mm']:.2f}-{m['sim_max_mm']:.2f} mm, "
-                            f"measured {m['exp_min_mm']:.2f}-{m['exp_max_mm']:.2f} mm, "
-                            f"{'inside' if m['inside_measured_range'] else 'NOT inside'}, "
-                            f"covers {m['measured_range_covered']:.0%} of the measured range")
-                click.echo(f"{pct} {duration} s: {text}", err=True)
+                click.echo(f"{pct} {duration} s: {text(m)}", err=True)
+                if differs and duration in under.get(pct, {}):
+                    click.echo(f"{pct} {duration} s under load (the paper's comparison): "
+                               f"{text(under[pct][duration])}", err=True)
 
 
 @main.command("close-loop")

@@ -16,18 +16,29 @@ Two kinds of measured file (box.measured):
   intervals (intersection over union), the share of the measured range the
   simulated one covers, and whether it lies inside; for peachcal and for the
   paper's YADE.
+
+The observable (as in close-loop, box.observable): a measured file's
+``# measured_after_s`` (the time from the end of the test to the measurement; the
+paper: 24 h) makes ``metrics`` compare what remains of the simulated deformation then
+(permanent + recoverable · exp(-t/τ), τ the fruit's slowest retardation time from the
+run's fruits.csv and, when the run folder has a run.json, its params), like for like;
+the deformation under load at the end of the test, the paper's comparison, is reported
+beside it as ``under_load_metrics``. Without it (or 0) ``metrics`` are under load and
+there is no ``under_load_metrics``.
 """
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from peachcal.box.measured import read_measured, with_position
+from peachcal.box.observable import observable, retardation_times
 from peachcal.errors import InputError
 from peachcal.paper import TOLERANCE_MM
 
-__all__ = ["per_fruit_metrics", "range_metrics", "read_run", "validate"]
+__all__ = ["per_fruit_metrics", "range_metrics", "read_run", "run_params", "validate"]
 
 
 def read_run(run_dir):
@@ -36,6 +47,50 @@ def read_run(run_dir):
     if not path.exists():
         raise InputError("no deformations.csv: not a simulate-box run folder", file=run_dir)
     return pd.read_csv(path)
+
+
+def run_params(run_dir):
+    """The params a run was made with, from its run.json (written by simulate-box); {}
+    when the folder has none (box.run.run_box called without a record): the
+    retardation times then come from fruits.csv alone."""
+    path = Path(run_dir) / "run.json"
+    if not path.is_file():
+        return {}
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise InputError(f"unreadable run.json: {err}", file=path) from None
+    params = record.get("params") if isinstance(record, dict) else None
+    return params if isinstance(params, dict) else {}
+
+
+def _observed(run_dir, after_s):
+    """(deformations as the measurement sees them, slowest retardation time [s] or None)."""
+    run_dir = Path(run_dir)
+    if not after_s:
+        return read_run(run_dir), None
+    read_run(run_dir)  # the folder check, with its message
+    if not (run_dir / "fruits.csv").is_file():
+        raise InputError("no fruits.csv: the measured file's measured_after_s needs the "
+                         "fruits' retardation times; rerun simulate-box", file=run_dir)
+    params = run_params(run_dir)
+    tau = float(np.max(list(retardation_times(run_dir, params).values())))
+    return observable(run_dir, params, after_s), tau
+
+
+def _metrics(kind, sim, measured):
+    return (per_fruit_metrics(sim, measured) if kind == "per-fruit"
+            else range_metrics(sim, measured))
+
+
+def _overall(metrics):
+    diffs = [np.array(m["events"]["simulated_mm"]) - np.array(m["events"]["measured_mm"])
+             for per in metrics.values() for m in per.values()]
+    alld = np.concatenate(diffs)
+    return {"n": int(alld.size),
+            "share_within_0.2mm": float(np.mean(np.abs(alld) <= TOLERANCE_MM)),
+            "share_under_0.2mm": float(np.mean(alld < -TOLERANCE_MM)),
+            "share_over_0.2mm": float(np.mean(alld > TOLERANCE_MM))}
 
 
 def per_fruit_metrics(sim, exp):
@@ -102,11 +157,13 @@ def range_metrics(sim, ranges):
 
 
 def validate(run_dir, measured_path):
-    """The validate document: kind, metrics per PCT and duration, and the inputs."""
-    sim = read_run(run_dir)
+    """The validate document: kind, the observable, metrics per PCT and duration (like
+    for like: what the measurement sees), ``under_load_metrics`` when the measurement
+    was taken after the test (the paper's comparison), and the inputs."""
     kind, measured = read_measured(measured_path)
-    metrics = (per_fruit_metrics(sim, measured) if kind == "per-fruit"
-               else range_metrics(sim, measured))
+    after_s = float(measured.attrs.get("metadata", {}).get("measured_after_s", 0.0) or 0.0)
+    sim, tau = _observed(run_dir, after_s)
+    metrics = _metrics(kind, sim, measured)
     durations = sorted({float(d) for d in measured.duration_s})
     snapshots = sorted({float(t) for t in sim.snapshot_s})
     if not metrics:
@@ -115,15 +172,19 @@ def validate(run_dir, measured_path):
                          " s): run simulate-box with those snapshots", file=measured_path,
                          key="duration_s")
     doc = {"kind": kind, "run": str(run_dir), "measured": str(measured_path),
+           "measured_after_s": after_s,
+           "observable": (f"what remains {after_s:g} s after the test (permanent + "
+                          f"recoverable x exp(-t/τ), τ ≤ {tau:.3g} s)" if after_s else
+                          "the deformation under load at the end of the test"),
            "tolerance_mm": TOLERANCE_MM, "metrics": metrics,
            "durations_not_simulated_s": [d for d in durations
                                          if not any(np.isclose(d, t) for t in snapshots)]}
+    if after_s:
+        doc["retardation_s"] = tau
+        doc["under_load_metrics"] = _metrics(
+            kind, sim.assign(deformation_mm=sim.under_load_mm), measured)
     if kind == "per-fruit":
-        diffs = [np.array(m["events"]["simulated_mm"]) - np.array(m["events"]["measured_mm"])
-                 for per in metrics.values() for m in per.values()]
-        alld = np.concatenate(diffs)
-        doc["overall"] = {"n": int(alld.size),
-                          "share_within_0.2mm": float(np.mean(np.abs(alld) <= TOLERANCE_MM)),
-                          "share_under_0.2mm": float(np.mean(alld < -TOLERANCE_MM)),
-                          "share_over_0.2mm": float(np.mean(alld > TOLERANCE_MM))}
+        doc["overall"] = _overall(metrics)
+        if after_s:
+            doc["under_load_overall"] = _overall(doc["under_load_metrics"])
     return doc, measured

@@ -2,10 +2,21 @@
 calibration, the box run against the paper's ranges, and the close-loop. Every
 sentence is computed from the documents it is given."""
 
+from pathlib import Path
+
+import numpy as np
+
 from peachcal import __version__
+from peachcal.files import shipped_data_dir
+from peachcal.lab.fit import STRUCTURE_ALPHA
+from peachcal.paper import MU_PEACH, B, K
 from peachcal.report.close_loop import close_loop_markdown
 
-__all__ = ["box_section", "close_loop_section", "lab_section"]
+__all__ = ["box_section", "close_loop_section", "growth", "lab_section"]
+
+#: a change over the durations below this [mm] is no growth (the close-loop trace's
+#: relevance threshold)
+GROWTH_MM = 0.05
 
 
 def _effects(diagnosis):
@@ -14,33 +25,176 @@ def _effects(diagnosis):
     return effects + (f" ({', '.join(others)})" if others else "")
 
 
-def box_section(box, validation):
-    """The box section of report.md."""
+def _and(items):
+    items = list(items)
+    return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def _span(seconds):
+    """24 h, 90 min, 35 s."""
+    if seconds >= 3600 and seconds % 3600 == 0:
+        return f"{seconds / 3600:g} h"
+    if seconds >= 60 and seconds % 60 == 0:
+        return f"{seconds / 60:g} min"
+    return f"{seconds:g} s"
+
+
+def _when(after_s):
+    return (f"taken {_span(after_s)} after the test" if after_s else
+            "taken under load at the end of the test")
+
+
+def growth(series):
+    """{pct: {duration_s: value_mm}} -> {pct: change [mm]}: the least-squares trend over
+    the durations times their span (None for a PCT with one duration)."""
+    out = {}
+    for pct, per in series.items():
+        d = np.array(sorted(per), dtype=float)
+        if len(d) < 2:
+            out[pct] = None
+            continue
+        v = np.array([per[x] for x in sorted(per)], dtype=float)
+        out[pct] = float(np.polyfit(d, v, 1)[0] * (d.max() - d.min()))
+    return out
+
+
+def _growth_phrase(series):
+    """'grow with duration (PCT1 +0.17, ... mm from 3600 to 7200 s)' and the like."""
+    changes = {p: c for p, c in growth(series).items() if c is not None}
+    if not changes:
+        durations = sorted({d for per in series.values() for d in per})
+        return (f"are at one duration only ({_and([f'{d:g}' for d in durations])} s), so "
+                "growth with duration cannot be seen" if durations else "are not there")
+    durations = sorted({d for p in changes for d in series[p]})
+    grow = [p for p, c in changes.items() if c >= GROWTH_MM]
+    shrink = [p for p, c in changes.items() if c <= -GROWTH_MM]
+    flat = [p for p in changes if p not in grow and p not in shrink]
+    if len(grow) == len(changes):
+        verb = "grow with duration"
+    elif len(shrink) == len(changes):
+        verb = "shrink with duration"
+    elif len(flat) == len(changes):
+        verb = "do not grow with duration"
+    else:
+        parts = [f"{what} at {_and(pcts)}" for what, pcts in
+                 (("grow", grow), ("shrink", shrink), ("do not change", flat)) if pcts]
+        verb = "with duration " + _and(parts)
+    detail = ", ".join(f"{p} {c:+.2f}" for p, c in changes.items())
+    note = f"; growth counts from {GROWTH_MM:g} mm" if len(grow) < len(changes) else ""
+    return f"{verb} ({detail} mm from {durations[0]:g} to {durations[-1]:g} s{note})"
+
+
+def _series(metrics, kind, which):
+    """{pct: {duration: value}} of the validation metrics: the range midpoints (ranges)
+    or the mean of the events (per fruit); which: 'exp' or 'sim'."""
+    out = {}
+    for pct, per in metrics.items():
+        for duration, m in per.items():
+            if kind == "ranges":
+                value = (m[f"{which}_min_mm"] + m[f"{which}_max_mm"]) / 2
+            else:
+                events = m["events"]["measured_mm" if which == "exp" else "simulated_mm"]
+                value = float(np.mean(events))
+            out.setdefault(pct, {})[float(duration)] = value
+    return out
+
+
+def _excitation(box):
+    ex = box.get("excitation") or {}
+    vibrated = box["sim_time_s"] - box["settle_s"]
+    kind = ex.get("kind", "sine")
+    if kind == "sine":
+        how = f"at {ex['frequency_Hz']:g} Hz, {ex['amplitude_m'] * 1e3:g} mm"
+    elif kind == "trace":
+        how = "driven by the recorded table acceleration"
+    else:
+        how = "without excitation"
+    return f"{vibrated:g} s {how}"
+
+
+def _range_cells(m):
+    return (f"{m['sim_min_mm']:.2f}–{m['sim_max_mm']:.2f} | "
+            f"{'yes' if m['inside_measured_range'] else 'no'} | "
+            f"{m['measured_range_covered']:.0%}")
+
+
+def _fruit_cells(m):
+    return f"{m['rmse_mm']:.2f} | {m['share_within_0.2mm']:.0%}"
+
+
+def _table(validation):
+    metrics = validation["metrics"]
+    under = validation.get("under_load_metrics")
+    under = under if under and under != metrics else None
+    after = _span(validation.get("measured_after_s") or 0.0)
+    ranges = validation["kind"] == "ranges"
+    now = f"simulated, {after} after" if under else "simulated"
+    if ranges:
+        cols = [f"{now} [mm]", "inside", "covers measured range"]
+        ucols = ["simulated under load [mm]", "inside", "covers"]
+        head = ["PCT", "duration [s]", "measured [mm]"]
+    else:
+        cols = [f"RMSE, {now} [mm]", "within 0.2 mm"]
+        ucols = ["RMSE under load [mm]", "within 0.2 mm"]
+        head = ["PCT", "duration [s]", "events"]
+    head += cols + (ucols if under else [])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    cells = _range_cells if ranges else _fruit_cells
+    for pct, per in metrics.items():
+        for duration, m in per.items():
+            first = (f"{m['exp_min_mm']:.2f}–{m['exp_max_mm']:.2f}" if ranges else
+                     f"{m['n']}")
+            row = f"| {pct} | {duration} | {first} | {cells(m)} |"
+            if under and duration in under.get(pct, {}):
+                row += f" {cells(under[pct][duration])} |"
+            lines.append(row)
+    return lines
+
+
+def box_section(box, validation, *, run_folder="box_run"):
+    """The box section of report.md, from the box run's summary.json (``box``) and the
+    validate document (``validation``)."""
+    fruit = box.get("fruit") or {}
+    material = ("per-fruit contacts drawn from the creep population"
+                if fruit.get("material") == "per-fruit" else "one contact material for all fruits")
+    diameters = ("sampled diameters" if fruit.get("diameters") == "sampled" else
+                 "one diameter")
+    snapshots = sorted(float(t) for t in box.get("snapshots") or {})
+    after_s = validation.get("measured_after_s") or 0.0
+    kind = validation["kind"]
+    observable = validation.get("observable",
+                                "the deformation under load at the end of the test")
     lines = [
         "## The box on the vibrating table",
         "",
-        f"The paper's scene (`data/scenes/pinto2018.yaml`, assumptions listed there) with "
-        f"per-fruit contacts drawn from the creep population and sampled diameters (seed "
-        f"{box['seed']}): {box['settle_s']:g} s of settling and 7200 s at 12 Hz, 1 mm, "
+        f"The scene `{box['scene']}` ({fruit.get('n', '?')} fruits, {material} and "
+        f"{diameters}, seed {box['seed']}): {box['settle_s']:g} s of settling and "
+        f"{_excitation(box)}, snapshots at {_and([f'{t:g}' for t in snapshots])} s, "
         f"{box['steps']} steps of {box['dt_s']:.3g} s in {box['wall_time_s']:.0f} s wall "
-        "(run folder `box_run/`).",
+        f"(run folder `{run_folder}/`). Measured: `{Path(validation['measured']).name}` "
+        f"({_when(after_s)}); the simulated observable: {observable}.",
         "",
-        "| PCT | duration [s] | simulated [mm] | measured (paper) [mm] | inside | "
-        "covers measured range |",
-        "|---|---|---|---|---|---|",
+        *_table(validation),
     ]
-    for pct, per in validation["metrics"].items():
-        for duration, m in per.items():
-            lines.append(f"| {pct} | {duration} | {m['sim_min_mm']:.2f}–{m['sim_max_mm']:.2f} | "
-                         f"{m['exp_min_mm']:.2f}–{m['exp_max_mm']:.2f} | "
-                         f"{'yes' if m['inside_measured_range'] else 'no'} | "
-                         f"{m['measured_range_covered']:.0%} |")
+    what = "range midpoints" if kind == "ranges" else "mean of the fruits"
+    sim = {}
+    for t, per in (box.get("snapshots") or {}).items():
+        for pct, stats in per.items():
+            sim.setdefault(pct, {})[float(t)] = stats["mean_mm"]
+    text = (f"`permanent_mm`: {box['permanent_note']}. The measured values ({_when(after_s)}; "
+            f"{what}) {_growth_phrase(_series(validation['metrics'], kind, 'exp'))}; the "
+            f"simulated ones under load (the run's snapshots, mean per contact point) "
+            f"{_growth_phrase(sim)}.")
+    if validation.get("under_load_metrics"):
+        top = max((m["sim_max_mm"] if kind == "ranges" else max(m["events"]["simulated_mm"]))
+                  for per in validation["metrics"].values() for m in per.values())
+        text += (f" What the simulation shows {_span(after_s)} after the test, like for like, "
+                 f"is at most {top:.2f} mm.")
     lines += [
         "",
-        f"`permanent_mm`: {box['permanent_note']}. The measured values (taken 24 h after "
-        "the test) grow with duration; the Kelvin–Voigt ones do not.",
+        text,
         "",
-        "![box deformation map](box_run/deformation_map.png)",
+        f"![box deformation map]({run_folder}/deformation_map.png)",
         "",
         "![validation](validation.png)",
         "",
@@ -48,18 +202,44 @@ def box_section(box, validation):
     return "\n".join(lines)
 
 
-def close_loop_section(loop):
+def close_loop_section(loop, *, folder="close_loop", box_run="box_run"):
     """The close-loop section of report.md: close_loop/close_loop.md one level down."""
-    text = close_loop_markdown(loop).replace("](close_loop.png)", "](close_loop/close_loop.png)")
+    text = close_loop_markdown(loop).replace("](close_loop.png)", f"]({folder}/close_loop.png)")
     body = text.split("\n", 1)[1]
+    before = str(loop["before"]["run"])
+    if before == "runs/before":
+        which = f"The before run is a fresh box run (`{folder}/runs/before`)"
+    elif Path(before).name == box_run:
+        which = f"The box run above (`{box_run}/`) is the before run"
+    else:
+        which = f"The before run is `{before}`"
+    after_s = loop.get("measured_after_s") or 0.0
+    name = Path(loop["measured"]).name
+    measurement = (f"the measurement was taken {_span(after_s)} after the test (`{name}`), so "
+                   "what it shows is what did not recover" if after_s else
+                   f"the measurement (`{name}`) was taken under load at the end of the test")
+    added = bool((loop.get("effect") or {}).get("added"))
     return "\n".join([
         "## Close the loop on the paper's measurement",
         "",
-        "The box run above is the before run; the measurement was taken 24 h after the "
-        "test (`data/box/pinto2018_ranges.csv`), so what it shows is what did not recover. "
-        "Details, the runs and `params_closed.yaml` (the model with the added effect) are "
-        "in `close_loop/`.",
+        f"{which}; {measurement}. Details, the runs and `params_closed.yaml` "
+        + ("(the model with the added effect)" if added else
+           "(the model as it was: nothing was added)")
+        + f" are in `{folder}/`.",
         body.replace("\n## ", "\n### ")])
+
+
+#: the friction law of each fit-friction model, in words
+FRICTION_LAWS = {"coulomb": "Coulomb F = mu·N through the origin",
+                 "offset": "Coulomb with an offset, F = mu·N + F0,",
+                 "load-dependent": "Load-dependent friction"}
+
+
+def _is_shipped(data_dir):
+    try:
+        return Path(data_dir).resolve() == Path(shipped_data_dir()).resolve()
+    except (OSError, RuntimeError, TypeError):
+        return False
 
 
 def _pm(p, fmt=".4g"):
@@ -72,8 +252,9 @@ def lab_section(creep_doc, friction_doc, calibration, dem, data_dir):
     lines = [
         "# peachcal demo report",
         "",
-        f"peachcal {__version__}. Data: `{data_dir}` (the shipped files are **synthetic**, "
-        "made by `tools/make_data.py`; see the README in each data folder).",
+        f"peachcal {__version__}. Data: `{data_dir}`"
+        + (" (the shipped files are **synthetic**, made by `tools/make_data.py`; see the "
+           "README in each data folder)." if _is_shipped(data_dir) else "."),
         "",
         "## Creep tests: Kelvin–Voigt fits (the paper's model)",
         "",
@@ -104,9 +285,11 @@ def lab_section(creep_doc, friction_doc, calibration, dem, data_dir):
     structured = creep_doc["diagnosis"]["structured_specimens"]
     lines += [
         "",
-        "The paper's values for comparison: k = 1044 N/m, b = 38750 N s/m (t_rel ≈ 37.1 s).",
+        f"The paper's values for comparison: k = {K:g} N/m, b = {B:g} N s/m "
+        f"(t_rel ≈ {B / K:.1f} s).",
         "",
-        ("Specimens whose KV residual is structured (runs or Ljung–Box test, p < 0.01): "
+        ("Specimens whose KV residual is structured (runs or Ljung–Box test, "
+         f"p < {STRUCTURE_ALPHA:g}): "
          + ", ".join(structured) + ". A plain KV contact misses something in these curves; "
          "`fit-creep --model kv-instant | burgers | kv2` fits the richer models."
          ) if structured else "No KV residual shows structure.",
@@ -120,8 +303,10 @@ def lab_section(creep_doc, friction_doc, calibration, dem, data_dir):
     st = friction_doc["statistics"]
     lo, hi = mu["ci95"]
     lines += [
-        f"Coulomb F = mu·N through the origin over {st['n']} trials: mu = {_pm(mu)} "
-        f"(95 % CI {lo:.4f}–{hi:.4f}), RMSE {st['rmse']:.3g} N. The paper reports 0.512.",
+        f"{FRICTION_LAWS.get(friction_doc.get('model'), friction_doc.get('model'))} over "
+        f"{st['n']} trials: mu = {_pm(mu)} (95 % CI {lo:.4f}–{hi:.4f}), RMSE "
+        f"{st['rmse']:.3g} N. The paper reports {MU_PEACH:g} (peach on peach), "
+        + ("inside" if lo <= MU_PEACH <= hi else "outside") + " this interval.",
         "",
         "![friction fit](friction_fit.png)",
         "",

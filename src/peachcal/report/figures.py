@@ -171,8 +171,13 @@ def box_ranges_figure(frame, paper_ranges=None):
 
 def validation_figure(doc):
     """Measured and simulated deformation of each event, events sorted by the measured
-    value, per contact point and duration (the paper's Figures 4-12)."""
+    value, per contact point and duration (the paper's Figures 4-12): the simulation as
+    the measurement sees it (like for like), and, when the measurement was taken after
+    the test, under load (dashed: the paper's comparison)."""
     metrics = doc["metrics"]
+    under = doc.get("under_load_metrics") or {}
+    after_s = doc.get("measured_after_s") or 0.0
+    label = f"simulated, {after_s:g} s after" if after_s else "simulated"
     pcts = [p for p in ("PCT1", "PCT2", "PCT3") if p in metrics]
     durations = sorted({float(d) for per in metrics.values() for d in per})
     fig = _figure(figsize=(3.4 * len(durations), 2.8 * len(pcts)))
@@ -181,22 +186,30 @@ def validation_figure(doc):
         for j, duration in enumerate(durations):
             ax = axes[i][j]
             m = metrics[pct].get(f"{duration:g}")
+            u = under.get(pct, {}).get(f"{duration:g}")
             if m is None:
                 ax.set_axis_off()
                 continue
             if "events" in m:
                 x = range(1, m["n"] + 1)
                 ax.plot(x, m["events"]["measured_mm"], "ko-", ms=3, label="measured")
-                ax.plot(x, m["events"]["simulated_mm"], "s--", ms=3, label="simulated")
+                ax.plot(x, m["events"]["simulated_mm"], "s-", ms=3, label=label)
+                if u is not None:
+                    ax.plot(x, u["events"]["simulated_mm"], "^--", ms=3, color="tab:gray",
+                            label="simulated under load")
                 ax.set_xlabel("event (sorted by measured value)", fontsize=7)
                 ax.set_title(f"{pct}, {duration:g} s: within 0.2 mm "
                              f"{m['share_within_0.2mm']:.0%}", fontsize=8)
             else:
                 ax.plot([0, 0], [m["exp_min_mm"], m["exp_max_mm"]], "k-", lw=4, alpha=0.5,
                         label="measured range")
-                ax.plot([1, 1], [m["sim_min_mm"], m["sim_max_mm"]], "-", lw=4,
-                        label="simulated range")
-                ax.set_xlim(-1, 2)
+                # the end points marked: a range of one value (nothing remains) shows
+                ax.plot([1, 1], [m["sim_min_mm"], m["sim_max_mm"]], "-o", lw=4, ms=4,
+                        label=f"{label} (range)")
+                if u is not None:
+                    ax.plot([1.4, 1.4], [u["sim_min_mm"], u["sim_max_mm"]], "--", lw=2,
+                            color="tab:gray", label="simulated under load (range)")
+                ax.set_xlim(-1, 2.4 if u is not None else 2)
                 ax.set_xticks([])
                 ax.set_title(f"{pct}, {duration:g} s: overlap {m['range_overlap']:.0%}",
                              fontsize=8)
