@@ -39,14 +39,29 @@ def _guarded(command):
             except PeachcalError as exc:
                 raise BadInput(str(exc)) from None
             finally:
-                seen = set()
-                for w in caught:
-                    text = str(w.message)
-                    if issubclass(w.category, UserWarning) and text not in seen:
-                        seen.add(text)
-                        click.echo(f"peachcal: warning: {text}", err=True)
+                _report_warnings(caught)
 
     return wrapper
+
+
+def _report_warnings(caught):
+    """Each warning that matters once, on one line: peachcal's own (implausible input,
+    an assumption made) and the numerical libraries' runtime warnings (an overflow in a
+    fit), with the library named; deprecations and the like are for developers."""
+    seen = set()
+    for w in caught:
+        if not issubclass(w.category, UserWarning | RuntimeWarning) or issubclass(
+                w.category, DeprecationWarning | PendingDeprecationWarning | FutureWarning):
+            continue
+        text = " ".join(str(w.message).split())
+        origin = Path(w.filename).parts
+        library = next((lib for lib in ("numpy", "scipy", "lmfit", "statsmodels", "pandas",
+                                        "numba") if lib in origin), None)
+        if library and "peachcal" not in origin:
+            text = f"({library}) {text}"
+        if text not in seen:
+            seen.add(text)
+            click.echo(f"peachcal: warning: {text}", err=True)
 
 
 def _check_output(path, *, figure=False, option="--out"):
