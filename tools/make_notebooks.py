@@ -75,14 +75,18 @@ data cannot tell apart (a step test without a baseline cannot separate an
 instantaneous spring from a sensor offset; without a recovery segment, flow from
 drift)."""),
     ("code", """from peachcal.lab.diagnose import diagnose_creep
+from peachcal.report.diagnosis import findings
 
 rows = []
 for t, f in zip(tests, fits):
     d, best = diagnose_creep(t, f)
+    said = findings(d)
     rows.append({"specimen": t.sample_id, "effects": ", ".join(d["effects"]) or "-",
                  "ambiguous with": ", ".join(d["ambiguous_with"]) or "-",
                  "RMSE before [µm]": d["before"]["rmse"] * 1e6,
-                 "RMSE after [µm]": d["after"]["rmse"] * 1e6})
+                 "RMSE after [µm]": d["after"]["rmse"] * 1e6,
+                 "cannot be told from": said["cannot_tell_from"],
+                 "to tell them apart, measure": said["measure_next"]})
 pd.DataFrame(rows).round(2)"""),
     ("md", "## Population: the biological spread across specimens"),
     ("code", """doc = creep_document(fits)

@@ -196,14 +196,15 @@ def _fmt(p, digits=4):
 
 
 def _echo_creep(doc):
+    from peachcal.report.diagnosis import findings_line
+
     entries = doc.get("specimens", [doc])
     for entry in entries:
         params = ", ".join(f"{k} = {_fmt(v)}" for k, v in entry["parameters"].items())
-        effects = entry["diagnosis"].get("effects")
-        flag = (f" (KV residual structured: {', '.join(effects) or '-'})"
-                if entry["diagnosis"]["structured"] else "")
-        click.echo(f"{entry['sample_id']}: {params}; rmse {entry['statistics']['rmse']:.3g} m"
-                   f"{flag}", err=True)
+        click.echo(f"{entry['sample_id']}: {params}; rmse {entry['statistics']['rmse']:.3g} m",
+                   err=True)
+        if entry["diagnosis"]["structured"]:
+            click.echo(f"  {findings_line(entry['diagnosis'])}", err=True)
     if "population" in doc:
         params = ", ".join(f"{k} = {_fmt(v)}" for k, v in doc["parameters"].items())
         click.echo(f"population ({doc['population']['n_specimens']} specimens): {params}",

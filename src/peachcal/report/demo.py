@@ -11,6 +11,7 @@ from peachcal.files import shipped_data_dir
 from peachcal.lab.fit import STRUCTURE_ALPHA
 from peachcal.paper import MU_PEACH, B, K
 from peachcal.report.close_loop import close_loop_markdown
+from peachcal.report.diagnosis import findings
 
 __all__ = ["box_section", "close_loop_section", "growth", "lab_section"]
 
@@ -293,6 +294,18 @@ def lab_section(creep_doc, friction_doc, calibration, dem, data_dir):
          + ", ".join(structured) + ". A plain KV contact misses something in these curves; "
          "`fit-creep --model kv-instant | burgers | kv2` fits the richer models."
          ) if structured else "No KV residual shows structure.",
+        "",
+        "What the diagnosis says, per specimen:",
+        "",
+        "| specimen | found | cannot be told from, on this test | to tell them apart, "
+        "measure |",
+        "|---|---|---|---|",
+    ]
+    for s in creep_doc["specimens"]:
+        f = findings(s["diagnosis"])
+        lines.append(f"| {s['sample_id']} | {f['found']} | {f['cannot_tell_from']} | "
+                     f"{f['measure_next']} |")
+    lines += [
         "",
         "![creep fits](creep_fit.png)",
         "",
