@@ -70,6 +70,9 @@ def test_shipped_files_all_read(data_dir):
         test = read_creep_csv(path)
         assert len(test.t) >= 3000 and test.nominal_force == pytest.approx(2.5)
     assert len(read_friction_csv(data_dir / "friction" / "shear_box.csv").normal) == 21
+    for path in sorted((data_dir / "protocols").glob("*.csv")):
+        test = read_creep_csv(path)
+        assert not test.step_load and test.baseline.any() and test.nominal_force == 2.5
 
 
 BAD_CREEP = [
@@ -88,7 +91,9 @@ BAD_CREEP = [
     ("# force_N: 2.5\ntime_s,displacement_mm\n0,0\n1,\n", "empty value", 4, "displacement_mm"),
     ("# force_N: 2.5\ntime_s,displacement_mm\n0,0\n2,1\n1,2\n", "time must increase", 5,
      "time_s"),
-    ("# force_N: 2.5\ntime_s,displacement_mm\n0,0\n0,1\n", "time must increase", 4, "time_s"),
+    # a repeated time stamp is averaged (tests/test_31_protocols.py), going back is not
+    ("# force_N: 2.5\ntime_s,displacement_mm\n0,0\n1,1\n1,2\n0.5,3\n", "sort the rows", 6,
+     "time_s"),
     ("# force_N: 0\ntime_s,displacement_mm\n0,0\n1,1\n", "must be positive", None, "force_N"),
     ("# force_N: -2.5\ntime_s,displacement_mm\n0,0\n1,1\n", "must be positive", None,
      "force_N"),

@@ -1,4 +1,5 @@
-"""Regenerate the shipped synthetic lab data in data/creep and data/friction.
+"""Regenerate the shipped synthetic lab data in data/creep, data/friction and
+data/protocols.
 
     python tools/make_data.py
 
@@ -6,6 +7,9 @@ Everything here is synthetic, seeded (SEED below) and emulates the tests of
 Pinto & Ferraz (2018). Some creep specimens carry a physical effect that a plain
 Kelvin–Voigt fit misses; the files do not declare it, on purpose: finding it is
 the diagnosis' job. SPECIMENS below is the truth, for tests (tests/test_30_data.py).
+PROTOCOLS is the truth of data/protocols (tests/test_31_protocols.py): test protocols
+beyond a step at t = 0, kept out of data/creep so that the demo's population of
+specimens stays as it was.
 """
 
 from pathlib import Path
@@ -30,6 +34,19 @@ SPECIMENS = {
     "S08": (None, {"baseline": 10.0, "recovery": 120.0}),
 }
 
+#: data/protocols: sample id -> (effect carried, model that fits it, keyword arguments of
+#: synthetic.creep_test beyond k, b). R01: creep-recovery (30 s unloaded, 300 s under
+#: load, 300 s recovery); B01: a 30 s baseline, then a load that lands between two
+#: samples (0.06 s after the t = 0 sample), no recovery.
+PROTOCOLS = {
+    "R01": ("viscous-flow", "burgers", {"model": "burgers", "flow_share": 0.08,
+                                        "baseline": 30.0, "recovery": 300.0}),
+    "B01": ("instantaneous-elasticity", "kv-instant",
+            {"model": "kv-instant", "instant_share": 0.15, "baseline": 30.0, "onset": 0.06}),
+}
+#: when the load of each protocol file lands [s] (the file's time axis)
+ONSET_S = {sample: spec.get("onset", 0.0) for sample, (_, _, spec) in PROTOCOLS.items()}
+
 #: biological spread between specimens (log-normal coefficients of variation)
 CV_K, CV_T_REL = 0.15, 0.10
 NOISE_M, RESOLUTION_M = 2e-6, 1e-6
@@ -41,10 +58,12 @@ def specimen_parameters(rng):
     return k, k * t_rel
 
 
-def make_creep(rng):
-    out = ROOT / "creep"
+def make_creep(rng, folder="creep", specimens=None, first_seed=SEED):
+    out = ROOT / folder
     out.mkdir(parents=True, exist_ok=True)
-    for i, (sample, (_effect, spec)) in enumerate(SPECIMENS.items()):
+    specimens = SPECIMENS if specimens is None else specimens
+    for i, (sample, (_effect, spec)) in enumerate(specimens.items()):
+        seed = first_seed + i
         spec = dict(spec)
         k, b = specimen_parameters(rng)
         params = {"k": k, "b": b}
@@ -57,10 +76,10 @@ def make_creep(rng):
         strain = spec.pop("strain", False)
         test = creep_test(params, model=model, duration=300.0, rate=10.0,
                           force=paper.SPECIMEN_FORCE, noise=NOISE_M, resolution=RESOLUTION_M,
-                          seed=SEED + i, **spec)
+                          seed=seed, **spec)
         metadata = {
             "sample_id": sample,
-            "source": f"synthetic, peachcal tools/make_data.py, seed {SEED + i}",
+            "source": f"synthetic, peachcal tools/make_data.py, seed {seed}",
             "cultivar": "BRS Rubimel (emulated)",
             "specimen_height_m": "0.012",
             "specimen_diameter_m": "0.010",
@@ -85,8 +104,17 @@ def make_friction():
                                            "first sliding (Pinto & Ferraz 2018)"})
 
 
+def make_protocols():
+    """data/protocols, from a generator of its own (seed SEED + 200): the files of
+    data/creep and data/friction do not change when protocols are added."""
+    rng = np.random.default_rng(SEED + 200)
+    make_creep(rng, "protocols", {s: (e, spec) for s, (e, _, spec) in PROTOCOLS.items()},
+               first_seed=SEED + 200)
+
+
 if __name__ == "__main__":
     rng = np.random.default_rng(SEED)
     make_creep(rng)
     make_friction()
-    print(f"wrote {ROOT / 'creep'} and {ROOT / 'friction'}")
+    make_protocols()
+    print(f"wrote {ROOT / 'creep'}, {ROOT / 'friction'} and {ROOT / 'protocols'}")

@@ -7,12 +7,13 @@ names the file, the line (1-based, as an editor shows it) and the column or key.
 import csv
 import hashlib
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from peachcal.errors import InputError
+from peachcal.errors import InputError, PeachcalWarning
 from peachcal.lab.records import CreepTest, FrictionTest
 from peachcal.units import G0, split_unit
 
@@ -159,8 +160,42 @@ def _positive_metadata(table, key):
     return value
 
 
+def _average_repeated_times(table, t, x, force):
+    """Rows that repeat the time stamp of the row before are averaged into one sample
+    (a :class:`PeachcalWarning` names the first such line); a time that goes back is an
+    InputError."""
+    step = np.diff(t)
+    back = np.flatnonzero(step < 0)
+    if back.size:
+        i = back[0] + 1
+        raise InputError(f"time must increase strictly: {t[i]:g} s after {t[i - 1]:g} s "
+                         "(sort the rows by time)", file=table.path, row=table.line_of(i),
+                         key=table.raw_names["time"])
+    repeated = np.flatnonzero(step == 0)
+    if not repeated.size:
+        return t, x, force
+    first = np.r_[True, step > 0]
+    group = np.cumsum(first) - 1
+    counts = np.bincount(group)
+    i = repeated[0] + 1
+    warnings.warn(f"{table.path}:{table.line_of(i)} [{table.raw_names['time']}]: "
+                  f"{repeated.size} row(s) repeat the time stamp of the row before (first: "
+                  f"t = {t[i]:g} s); the rows of each time stamp are averaged into one "
+                  "sample", PeachcalWarning, stacklevel=3)
+    return (t[first], np.bincount(group, weights=x) / counts,
+            np.bincount(group, weights=force) / counts)
+
+
 def read_creep_csv(path):
-    """Read a creep test (docs/formats.md) into a :class:`CreepTest` in SI."""
+    """Read a creep test (docs/formats.md) into a :class:`CreepTest` in SI.
+
+    Protocol rules (docs/formats.md, "Protocols"): rows with zero force before the
+    first loaded row of a force column are the baseline, those after the last loaded
+    row the recovery; a sample at t = 0 of a declared step (``# force_N:``) may lie
+    before or after the jump, and the fit takes it on the side it lies nearer; rows
+    that repeat a time stamp are averaged into one sample (with a PeachcalWarning); a
+    time that goes back is an error.
+    """
     table = read_table(path, CREEP_QUANTITIES)
     t = _require(table, "time")
     height = _positive_metadata(table, "specimen_height_m")
@@ -201,11 +236,7 @@ def read_creep_csv(path):
                              key=table.raw_names["time"])
         force = np.full_like(t, header_force)
         step = True
-    non_increasing = np.flatnonzero(np.diff(t) <= 0)
-    if non_increasing.size:
-        i = non_increasing[0] + 1
-        raise InputError(f"time must increase strictly: {t[i]:g} s after {t[i - 1]:g} s",
-                         file=table.path, row=table.line_of(i), key=table.raw_names["time"])
+    t, x, force = _average_repeated_times(table, t, x, force)
     return CreepTest(t=t, x=x, force=force, step_load=step, source=table.path,
                      sha256=table.sha256, metadata=table.metadata, specimen_height=height,
                      specimen_diameter=diameter)

@@ -18,11 +18,25 @@ __all__ = ["CreepTest", "FrictionTest"]
 class CreepTest:
     """One creep test on a specimen.
 
-    t : time [s]; the load of a step test is applied at t = 0
+    t : time [s], strictly increasing; the load of a step test is applied at t = 0
     x : displacement of the platen [m], positive in compression
     force : load acting at each sample [N]
     step_load : True when the load was declared as a step (``# force_N:``),
         False when ``force`` is the measured per-row history
+
+    Protocol segments (docs/formats.md, "Protocols"): ``baseline`` (unloaded samples
+    before the first loaded one), ``loaded`` (force > 0) and ``recovery`` (unloaded
+    samples after the last loaded one), as boolean masks over the samples.
+
+    A declared step lands at t = 0, so a sample *at* t = 0 is ambiguous: recorded just
+    before the load or just after it. ``zero_sample`` is its index (None without one);
+    the fit takes it on the side of the jump it lies nearer (the baseline level, 0 or
+    the offset, or the loaded response F*J(0+)); every sample at t > 0 is step response.
+
+    In a force history whose first loaded sample follows an unloaded one and carries
+    the load as a step (at least half the hold load), the load landed somewhere
+    between those two samples: ``onset_window`` is that interval, and the fit locates
+    the onset in it (the ``onset`` extra term of lab/fit.py).
     """
 
     t: np.ndarray
@@ -58,6 +72,46 @@ class CreepTest:
     def loaded(self):
         """Mask of the samples under load."""
         return self.force > 0
+
+    @property
+    def onset_index(self):
+        """Index of the first loaded sample."""
+        return int(np.flatnonzero(self.loaded)[0])
+
+    @property
+    def baseline(self):
+        """Mask of the unloaded samples before the load (none in a step file)."""
+        return np.arange(len(self.t)) < self.onset_index
+
+    @property
+    def recovery(self):
+        """Mask of the unloaded samples after the last loaded one (after unloading)."""
+        last = int(np.flatnonzero(self.loaded)[-1])
+        return (np.arange(len(self.t)) > last) & ~self.loaded
+
+    @property
+    def segments(self):
+        """``{"baseline", "loaded", "recovery"}`` -> mask of the samples."""
+        return {"baseline": self.baseline, "loaded": self.loaded, "recovery": self.recovery}
+
+    @property
+    def zero_sample(self):
+        """Index of the sample at t = 0 of a declared step (ambiguous: before or after
+        the jump), or None."""
+        if self.step_load and self.t[0] == 0.0:
+            return 0
+        return None
+
+    @property
+    def onset_window(self):
+        """``(t_before, t_after)`` [s]: the last unloaded and the first loaded sample of
+        a force history whose load lands between them as a step (the first loaded sample
+        carries at least half the hold load); None otherwise (a step file, a load
+        present from the first sample, or a load that ramps up over several samples)."""
+        i = self.onset_index
+        if self.step_load or i == 0 or self.force[i] < 0.5 * self.nominal_force:
+            return None
+        return float(self.t[i - 1]), float(self.t[i])
 
     @property
     def load_duration(self):

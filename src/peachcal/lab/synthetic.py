@@ -34,7 +34,8 @@ def load_history(t, force, *, ramp=0.0, unload_at=None, unload_ramp=0.0):
 def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=paper.SPECIMEN_FORCE,
                noise=2e-6, resolution=0.0, seed=0, ramp=0.0, baseline=0.0, recovery=0.0,
                declare_step=None, offset=0.0, drift=0.0, height=paper.SPECIMEN_HEIGHT,
-               diameter=paper.SPECIMEN_DIAMETER, source="synthetic.csv"):
+               diameter=paper.SPECIMEN_DIAMETER, source="synthetic.csv", onset=0.0,
+               preload=False):
     """A synthetic :class:`CreepTest` of ``model`` with parameters ``params``.
 
     duration : time under load [s]; rate : sampling rate [Hz]; noise : sd of white
@@ -43,6 +44,14 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=pape
     declare_step : record the load as a step at t = 0 even when the true one differs
     (defaults to True when there is neither baseline nor recovery); offset [m] and
     drift [m/s] : sensor zero error and its drift.
+
+    onset [s] : the time the load truly lands (the ramp starts), between two samples
+    when it is not a multiple of 1/rate; the hold still ends at ``duration``. preload :
+    the sample at t = ``onset`` was recorded just before the load landed (baseline level,
+    zero force in a force column). With either, the displacement is the exact response
+    to the true piecewise-linear load (steps at the onset and the unload); a declared
+    step then records the load as a step at t = 0 as the lab would. The defaults
+    (0, False) give exactly the curves of the earlier versions.
     """
     params = dict(params or {"k": paper.K, "b": paper.B})
     rng = np.random.default_rng(seed)
@@ -53,8 +62,16 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=pape
     if declare_step is None:
         declare_step = baseline == 0 and recovery == 0
     spec = CREEP_MODELS[model]
-    exact = ramp == 0 and declare_step
-    x = creep_response(spec, params, t, true_force, step_load=exact)
+    if onset != 0.0 or preload:
+        true_force = load_history(t - onset, force, ramp=ramp,
+                                  unload_at=None if unload_at is None else unload_at - onset)
+        if preload:
+            true_force[t == onset] = 0.0
+        x = _exact_response(spec, params, t, true_force, force, onset, ramp, unload_at,
+                            preload)
+    else:
+        exact = ramp == 0 and declare_step
+        x = creep_response(spec, params, t, true_force, step_load=exact)
     x = x + offset + drift * (t - t[0]) + rng.normal(0.0, noise, t.size)
     if resolution > 0:
         x = np.round(x / resolution) * resolution
@@ -63,6 +80,23 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=pape
                      source=Path(source), sha256="synthetic",
                      metadata={"source": "synthetic", "seed": seed},
                      specimen_height=height, specimen_diameter=diameter)
+
+
+def _exact_response(spec, params, t, true_force, force, onset, ramp, unload_at, preload):
+    """Displacement at the samples t under the true load: 0 before ``onset``, a step
+    (or a ramp over ``ramp`` s) to ``force`` there, a step back to 0 at ``unload_at``.
+    The knots of the load are inserted between the samples so that the first-order
+    hold of the superposition is exact; the samples are then picked out again."""
+    knots = [(onset, 0.0, preload), (onset + ramp, force, preload)] if ramp > 0 else \
+        [(onset, 0.0, preload), (onset, force, preload)]
+    if unload_at is not None:
+        knots += [(unload_at, force, False), (unload_at, 0.0, False)]
+    at = [int(np.searchsorted(t, time, side="right" if after else "left"))
+          for time, _, after in knots]  # np.insert keeps the order of equal positions
+    tt = np.insert(np.asarray(t, dtype=float), at, [k[0] for k in knots])
+    ff = np.insert(np.asarray(true_force, dtype=float), at, [k[1] for k in knots])
+    is_sample = np.insert(np.ones(len(t), dtype=bool), at, False)
+    return creep_response(spec, params, tt, ff, step_load=False)[is_sample]
 
 
 def friction_test(*, mu=paper.MU_PEACH, normal_mass=None, noise=0.05, offset=0.0, mu_slope=0.0,
