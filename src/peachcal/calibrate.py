@@ -50,6 +50,12 @@ DEM_INPUTS = {
     # (implicit) the faster one: they are in series, so the order is free, and a
     # fast element on the explicit spring would cap the stable step
     "kv2": {"kn": "k2", "cn": "b2", "kn2": "k", "cn2": "b"},
+    # the combined chains the diagnosis may choose (fit-creep --model auto)
+    "burgers4": {"kn": "k", "cn": "b", "k_inst": "k_inst", "c_flow": "b_flow"},
+    "kv2-instant": {"kn": "k2", "cn": "b2", "kn2": "k", "cn2": "b", "k_inst": "k_inst"},
+    "kv2-flow": {"kn": "k2", "cn": "b2", "kn2": "k", "cn2": "b", "c_flow": "b_flow"},
+    "kv2-burgers4": {"kn": "k2", "cn": "b2", "kn2": "k", "cn2": "b", "k_inst": "k_inst",
+                     "c_flow": "b_flow"},
 }
 UNITS = {"kn": "N/m", "cn": "N s/m", "k_inst": "N/m", "c_flow": "N s/m", "kn2": "N/m",
          "cn2": "N s/m", "ks": "N/m", "cs": "N s/m", "mu": "1", "dt": "s"}

@@ -20,7 +20,8 @@ from scipy.integrate import cumulative_trapezoid
 
 from peachcal.lab.superposition import kv_history
 
-__all__ = ["CREEP_MODELS", "CreepModel", "ParameterSpec", "creep_compliance", "creep_response"]
+__all__ = ["CREEP_MODELS", "CreepModel", "ParameterSpec", "chain_elements", "chain_model",
+           "creep_compliance", "creep_response"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,7 +83,40 @@ CREEP_MODELS = {
     "kv2": CreepModel("kv2", "two Kelvin–Voigt elements in series",
                       (_K, _B, _K2, _B2), ((_T, "b", "k"), (_T2, "b2", "k2")),
                       kv_pairs=(("k", "b"), ("k2", "b2"))),
+    # the combinations the diagnosis tries (diagnose.py): Mohsenin's four-element Burgers
+    # body and the two-element chains with a free spring and/or a free dashpot
+    "burgers4": CreepModel("burgers4", "four-element Burgers body: free spring, Kelvin–Voigt "
+                           "and free dashpot in series", (_K_INST, _K, _B, _B_FLOW),
+                           ((_T, "b", "k"),), instant="k_inst", flow="b_flow"),
+    "kv2-instant": CreepModel("kv2-instant", "free spring and two Kelvin–Voigt elements in "
+                              "series", (_K_INST, _K, _B, _K2, _B2),
+                              ((_T, "b", "k"), (_T2, "b2", "k2")),
+                              kv_pairs=(("k", "b"), ("k2", "b2")), instant="k_inst"),
+    "kv2-flow": CreepModel("kv2-flow", "two Kelvin–Voigt elements and a free dashpot in series",
+                           (_K, _B, _K2, _B2, _B_FLOW), ((_T, "b", "k"), (_T2, "b2", "k2")),
+                           kv_pairs=(("k", "b"), ("k2", "b2")), flow="b_flow"),
+    "kv2-burgers4": CreepModel("kv2-burgers4", "free spring, two Kelvin–Voigt elements and a "
+                               "free dashpot in series", (_K_INST, _K, _B, _K2, _B2, _B_FLOW),
+                               ((_T, "b", "k"), (_T2, "b2", "k2")),
+                               kv_pairs=(("k", "b"), ("k2", "b2")), instant="k_inst",
+                               flow="b_flow"),
 }
+
+
+def chain_model(instant=False, n_kv=1, flow=False):
+    """The name in :data:`CREEP_MODELS` of the series chain with a free spring (or not),
+    ``n_kv`` Kelvin–Voigt elements (1 or 2) and a free dashpot (or not)."""
+    for name, model in CREEP_MODELS.items():
+        if (bool(model.instant), len(model.kv_pairs), bool(model.flow)) == (
+                bool(instant), int(n_kv), bool(flow)):
+            return name
+    raise ValueError(f"no creep model with instant={instant}, {n_kv} KV elements, flow={flow}")
+
+
+def chain_elements(name):
+    """``(instant, n_kv, flow)`` of the model ``name``: the inverse of :func:`chain_model`."""
+    model = CREEP_MODELS[name]
+    return bool(model.instant), len(model.kv_pairs), bool(model.flow)
 
 
 def creep_compliance(model, p, t):
