@@ -15,7 +15,8 @@ PAPER = {"k": 1044.0, "b": 38750.0}
 
 
 def test_model_names_are_the_interface():
-    assert list(CREEP_MODELS) == ["kv", "kv-instant", "burgers", "kv2"]
+    assert list(CREEP_MODELS) == ["kv", "kv-instant", "burgers", "kv2", "burgers4",
+                                  "kv2-instant", "kv2-flow", "kv2-burgers4"]
     assert FRICTION_FIT_MODELS == ("coulomb", "offset", "load-dependent")
     assert [p.name for p in CREEP_MODELS["kv2"].parameters] == [
         "k", "b", "k2", "b2", "t_rel", "t_rel2"]

@@ -13,10 +13,9 @@ from dataclasses import dataclass, field
 import lmfit
 import numpy as np
 import statsmodels.api as sm
-from statsmodels.sandbox.stats.runs import runstest_1samp
-from statsmodels.tsa.stattools import acf, q_stat
 
 from peachcal.errors import FitError, InputError, PeachcalWarning
+from peachcal.lab import noise as _noise
 from peachcal.lab.creep import CREEP_MODELS, ParameterSpec, creep_response
 
 __all__ = [
@@ -103,29 +102,29 @@ def _warn(messages, text):
     warnings.warn(text, PeachcalWarning, stacklevel=3)
 
 
-def information_criteria(rss, n, n_params):
+def information_criteria(rss, n, n_params, log_det=0.0):
     """AIC and BIC of a Gaussian least-squares fit, lmfit's convention:
-    n ln(RSS/n) + 2p and n ln(RSS/n) + p ln n."""
-    base = n * np.log(max(rss, np.finfo(float).tiny) / n)
+    n ln(RSS/n) + 2p and n ln(RSS/n) + p ln n.
+
+    Under correlated (OU / AR(1)) noise ``rss`` is the sum of squares of the whitened
+    residual and ``log_det`` the log-determinant of the noise correlation matrix
+    (:func:`noise.ar1_log_det`), added to the base: the exact Gaussian likelihood, equal
+    to the white formula when the correlation is zero.
+    """
+    base = n * np.log(max(rss, np.finfo(float).tiny) / n) + log_det
     return float(base + 2 * n_params), float(base + np.log(n) * n_params)
 
 
-def residual_structure(residual):
-    """Runs test and Ljung–Box test of a residual series: p-values and a verdict.
-
-    ``structured`` is True when either p-value is below :data:`STRUCTURE_ALPHA`;
-    white noise gives False in about 2 % of cases.
+def residual_structure(residual, t=None, noise=None):
+    """Does the residual (at times ``t``; sample order when None) hold more than its
+    noise? :func:`peachcal.lab.noise.residual_structure` at :data:`STRUCTURE_ALPHA` and
+    :data:`LJUNG_BOX_LAG`: the runs and Ljung–Box tests of the raw residual decide when
+    the noise is white (as before), those of the prewhitened residual when it is
+    OU / AR(1). ``structured`` is False in about 98 % of cases under either noise.
+    ``noise``: the residual's noise model when already estimated (noise.estimate_noise).
     """
-    residual = np.asarray(residual, dtype=float)
-    if residual.size < 3 * LJUNG_BOX_LAG or np.ptp(residual) == 0:
-        return {"structured": None, "runs_p": None, "ljung_box_p": None}
-    _, runs_p = runstest_1samp(residual, cutoff=0.0)
-    # Ljung–Box Q from an FFT autocorrelation: statsmodels' acorr_ljungbox correlates
-    # directly, O(n^2), which costs a second on a 100 000-point curve
-    _, lb_p = q_stat(acf(residual, nlags=LJUNG_BOX_LAG, fft=True)[1:], residual.size)
-    lb_p = lb_p[-1]
-    return {"structured": bool(min(runs_p, lb_p) < STRUCTURE_ALPHA),
-            "runs_p": float(runs_p), "ljung_box_p": float(lb_p)}
+    return _noise.residual_structure(residual, t, alpha=STRUCTURE_ALPHA, lag=LJUNG_BOX_LAG,
+                                     noise=noise)
 
 
 # --- creep ------------------------------------------------------------------------------
@@ -165,6 +164,20 @@ def _seeds(model, kv_fit):
         return [{"k": 2 * k, "b": 2 * k * tau / 3, "k2": 2 * k, "b2": 2 * k * 3 * tau},
                 {"k": 1.2 * k, "b": 1.2 * k * tau / 2, "k2": 6 * k, "b2": 6 * k * 5 * tau},
                 {"k": 6 * k, "b": 6 * k * tau / 5, "k2": 1.2 * k, "b2": 1.2 * k * 1.5 * tau}]
+    if model.name == "burgers4":  # the KV fit takes the free spring and flow in its k
+        return [{"k_inst": 5 * k, "k": 1.5 * k, "b": 1.5 * b, "b_flow": 5 * k * duration},
+                {"k_inst": 10 * k, "k": 1.2 * k, "b": 1.2 * b, "b_flow": 20 * k * duration}]
+    if model.name in ("kv2-instant", "kv2-flow", "kv2-burgers4"):
+        scale = (1.25 if model.instant else 1.0) * (1.1 if model.flow else 1.0)
+        seeds = []
+        for seed in _seeds(CREEP_MODELS["kv2"], kv_fit):
+            seed = {name: scale * value for name, value in seed.items()}
+            if model.instant:
+                seed["k_inst"] = 5 * k
+            if model.flow:
+                seed["b_flow"] = 10 * k * duration
+            seeds.append(seed)
+        return seeds
     raise ValueError(f"no starting points for model {model.name!r}")
 
 
@@ -174,17 +187,37 @@ EXTRA_TERMS = {
     "drift": ParameterSpec("v_drift", "m/s", "sensor", "sensor drift, linear in time"),
     "ramp": ParameterSpec("t_ramp", "s", "load",
                           "rise time of a load declared as a step (linear ramp)"),
+    "onset": ParameterSpec("t_on", "s", "load",
+                           "time the load landed, between the last unloaded and the first "
+                           "loaded sample of a force history (CreepTest.onset_window)"),
 }
 
 
 def model_curve(model, p, test, extras=()):
     """Displacement [m] of ``model`` with parameters ``p`` (and the extra terms) at the
-    test's samples."""
+    test's samples.
+
+    ``onset`` (a force history with ``test.onset_window``): the load is 0 up to
+    ``t_on`` and steps there to the first loaded sample's value, in place of the linear
+    rise between the last unloaded and the first loaded sample. A declared step's
+    sample at t = 0 (``test.zero_sample``) is taken on the side of the jump it lies
+    nearer: the baseline level (0, or x0 with ``offset``) or F*J(0+).
+    """
     if "ramp" in extras and test.step_load:
         force = test.force * np.clip(test.t / p["t_ramp"], 0.0, 1.0)
         x = creep_response(model, p, test.t, force, False)
+    elif "onset" in extras and test.onset_window is not None:
+        i = test.onset_index
+        t = np.insert(test.t, i, [p["t_on"], p["t_on"]])
+        force = np.insert(test.force, i, [0.0, test.force[i]])
+        x = np.delete(creep_response(model, p, t, force, False), [i, i + 1])
     else:
         x = creep_response(model, p, test.t, test.force, test.step_load)
+    if test.zero_sample is not None and x[0] != 0.0:
+        level = p["x0"] if "offset" in extras else 0.0
+        if abs(test.x[0] - level) < abs(test.x[0] - level - x[0]):
+            x = x.copy()
+            x[0] = 0.0  # recorded before the load landed
     if "offset" in extras:
         x = x + p["x0"]
     if "drift" in extras:
@@ -205,18 +238,42 @@ def _minimize(model, test, start, extras=()):
     if "ramp" in extras:
         params.add("t_ramp", value=0.02 * test.load_duration, min=1e-3 * test.load_duration,
                    max=0.2 * test.load_duration)
+    if "onset" in extras:
+        # with an instant spring and no unloading, the onset trades exactly against
+        # k_inst and k (a later onset reads as a larger jump and a smaller creep
+        # amplitude): it is then fixed in the middle of its window, not fitted
+        lo, hi = test.onset_window
+        free = not model.instant or test.recovery.any()
+        params.add("t_on", value=0.5 * (lo + hi), min=lo, max=hi, vary=free)
 
     def residual(p):
         return model_curve(model, p.valuesdict(), test, extras) - test.x
 
     if not np.all(np.isfinite(residual(params))):
         raise FitError(f"{test.source}: the {model.name} model is not finite at its start")
-    return lmfit.minimize(residual, params, method="leastsq")
+    if "onset" in extras and free:
+        # the trust-region least squares finds the onset's region first (it handles the
+        # bounds natively; leastsq's transformed bound crawls towards an onset at a
+        # bound, slowly); an onset at a bound is then fixed there (no standard error:
+        # singular covariance), and leastsq refits from that point
+        params = lmfit.minimize(residual, params, method="least_squares").params
+        t_on = params["t_on"].value
+        side = lo if t_on - lo < hi - t_on else hi
+        if abs(t_on - side) < 1e-3 * (hi - lo):
+            params["t_on"].set(value=side, vary=False)
+    result = lmfit.minimize(residual, params, method="leastsq")
+    if "onset" in extras and not result.params["t_on"].vary:
+        result.params["t_on"].stderr = None  # not fitted
+    return result
 
 
-def fit_creep(test, model="kv", extras=()):
+def fit_creep(test, model="kv", extras=(), locate_onset=True):
     """Fit ``model`` (a name of :data:`CREEP_MODELS`) to a :class:`CreepTest`, with the
-    extra terms of :data:`EXTRA_TERMS` named in ``extras`` (the diagnosis adds those)."""
+    extra terms of :data:`EXTRA_TERMS` named in ``extras`` (the diagnosis adds those).
+
+    A force history whose load lands between two samples (``test.onset_window``) gets
+    the ``onset`` term added unless ``locate_onset`` is False: the fit locates t_on.
+    """
     if model not in CREEP_MODELS:
         raise InputError(f"unknown creep model {model!r}: choose one of "
                          f"{', '.join(CREEP_MODELS)}", key="model")
@@ -225,10 +282,16 @@ def fit_creep(test, model="kv", extras=()):
     if n <= 2 * len(spec.fitted) + 2:
         raise InputError(f"{n} samples are too few to fit the {model} model",
                          file=test.source)
-    k0, b0 = _kv_guess(test)
-    kv = _minimize(CREEP_MODELS["kv"], test, {"k": k0, "b": b0})
     extras = tuple(extras)
-    if model == "kv" and not extras:
+    if "onset" in extras and test.onset_window is None:
+        raise InputError("the onset term needs a force history whose load lands between "
+                         "an unloaded and a loaded sample", file=test.source, key="force_N")
+    if locate_onset and test.onset_window is not None and "onset" not in extras:
+        extras = (*extras, "onset")
+    load_terms = ("onset",) if "onset" in extras else ()
+    k0, b0 = _kv_guess(test)
+    kv = _minimize(CREEP_MODELS["kv"], test, {"k": k0, "b": b0}, load_terms)
+    if model == "kv" and extras == load_terms:
         result = kv
     else:
         start = {"k": kv.params["k"].value, "b": kv.params["b"].value,
@@ -247,11 +310,40 @@ def _creep_report(test, spec, result, extras=()):
     curve = test.x + np.asarray(result.residual, dtype=float)  # lmfit's residual: fit - data
     residual = test.x - curve
     n = len(residual)
+    # the noise (lab/noise.py): white keeps the least-squares fit as it is; OU / AR(1)
+    # noise around an adequate model gets the GLS refit (prewhitened residual), whose
+    # covariance is honest under it. A model that misses something (a structured
+    # residual even under the correlated noise) keeps its least-squares values: its
+    # misfit, not the instrument, made the correlation, and the diagnosis replaces it
+    noise = _noise.estimate_noise(residual, test.t)
+    reported = spec.parameters + tuple(EXTRA_TERMS[e] for e in extras)
+    gls_phi = None
+    if noise["model"] == "ar1" and not residual_structure(residual, test.t,
+                                                          noise)["structured"]:
+        ols = result
+
+        def raw(p):
+            return model_curve(spec, p.valuesdict(), test, extras) - test.x
+
+        for _ in range(2):  # phi from the OLS residual, then once more from the GLS one
+            refit = _noise.gls_minimize(raw, result.params, test.t, noise["phi"])
+            if not refit.success:
+                break
+            result, gls_phi = refit, noise["phi"]
+            residual = -raw(result.params)
+            noise = _noise.estimate_noise(residual, test.t)
+            if noise["model"] == "white" or abs(noise["phi"] - gls_phi) < 0.02:
+                break
+        if gls_phi is None:
+            _warn(notes, f"{test.source}: the GLS refit under the correlated noise "
+                         f"(phi = {noise['phi']:.3g}) failed; the standard errors assume "
+                         "white noise and are too small")
+        curve = test.x - residual
     rss = float(residual @ residual)
     tss = float(np.sum((test.x - test.x.mean()) ** 2))
     converged = bool(result.success and result.errorbars)
     parameters = {}
-    for p in spec.parameters + tuple(EXTRA_TERMS[e] for e in extras):
+    for p in reported:
         lp = result.params[p.name]
         parameters[p.name] = Param(float(lp.value), None if lp.stderr is None else
                                    float(lp.stderr), p.unit)
@@ -261,9 +353,22 @@ def _creep_report(test, spec, result, extras=()):
         for b in names[i + 1:]:
             r = (result.params[a].correl or {}).get(b)
             correlations[f"{a},{b}"] = None if r is None else float(r)
-    aic, bic = information_criteria(rss, n, result.nvarys)
+    if noise["model"] == "ar1":  # the Gaussian likelihood under the noise, phi counted
+        whitened = _noise.prewhiten(residual, test.t, noise["phi"])
+        aic, bic = information_criteria(float(whitened @ whitened), n, result.nvarys + 1,
+                                        _noise.ar1_log_det(test.t, n, noise["phi"]))
+    else:
+        aic, bic = information_criteria(rss, n, result.nvarys)
     statistics = {"rmse": float(np.sqrt(rss / n)), "r2": float(1 - rss / tss) if tss else None,
-                  "aic": aic, "bic": bic, "n": int(n)}
+                  "aic": aic, "bic": bic, "n": int(n),
+                  "noise": {key: noise[key] for key in ("model", "phi", "tau_s", "sigma",
+                                                        "p_value")}}
+    statistics["noise"]["stderr"] = "ols" if gls_phi is None else "gls"
+    if gls_phi is not None:  # what the white-noise covariance said, for comparison
+        statistics["noise"]["gls_phi"] = float(gls_phi)
+        statistics["noise"]["ols_stderr"] = {
+            p.name: None if ols.params[p.name].stderr is None else
+            float(ols.params[p.name].stderr) for p in reported}
     if not result.success:
         _warn(notes, f"{test.source}: the {spec.name} fit did not converge "
                      f"({result.message}); its values are unreliable")
@@ -286,7 +391,8 @@ def _creep_report(test, spec, result, extras=()):
                 moduli[p.name.replace("b", "eta", 1)] = parameters[p.name].scaled(factor, "Pa s")
     return CreepFit(test=test, model=spec, parameters=parameters, correlations=correlations,
                     statistics=statistics, converged=converged, message=str(result.message),
-                    curve=curve, residual=residual, residual_tests=residual_structure(residual),
+                    curve=curve, residual=residual,
+                    residual_tests=residual_structure(residual, test.t, noise),
                     moduli=moduli, warnings=notes, extras=tuple(extras))
 
 
