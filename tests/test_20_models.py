@@ -14,6 +14,12 @@ from tests.reference import kv_history_ode
 PAPER = {"k": 1044.0, "b": 38750.0}
 
 
+def test_the_command_line_offers_every_creep_model():
+    from peachcal.cli import CREEP_MODEL_NAMES
+
+    assert CREEP_MODEL_NAMES == tuple(CREEP_MODELS)
+
+
 def test_model_names_are_the_interface():
     assert list(CREEP_MODELS) == ["kv", "kv-instant", "burgers", "kv2", "burgers4",
                                   "kv2-instant", "kv2-flow", "kv2-burgers4"]

@@ -160,14 +160,19 @@ def _merged(out, sections):
     return lambda: merge_params(out, sections)
 
 
-_MODEL_HELP = ("kv (the paper's), kv-instant, burgers, kv2, or auto: the model the "
-               "diagnosis of the residual chooses")
+#: the creep models (lab.creep.CREEP_MODELS, pinned by a test; listed here so that the
+#: command line starts without importing the lab layer)
+CREEP_MODEL_NAMES = ("kv", "kv-instant", "burgers", "kv2", "burgers4", "kv2-instant",
+                     "kv2-flow", "kv2-burgers4")
+_MODEL_HELP = ("kv (the paper's), kv-instant, burgers, kv2, burgers4 (Mohsenin's four-element "
+               "body), kv2-instant, kv2-flow, kv2-burgers4, or auto: the model the diagnosis "
+               "of the residual chooses")
 
 
 @main.command("fit-creep")
 @click.argument("files", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--model", default="kv", show_default=True,
-              type=click.Choice(["kv", "kv-instant", "burgers", "kv2", "auto"]),
+              type=click.Choice([*CREEP_MODEL_NAMES, "auto"]),
               help=_MODEL_HELP)
 @click.option("--out", type=click.Path(path_type=Path),
               help="params.yaml to write or merge the 'creep' section into.")

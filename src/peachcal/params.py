@@ -89,7 +89,9 @@ class CreepEntry(_Document):
 
     sample_id: str | None = None
     model: str
-    parameters: dict[str, PositiveQuantity]
+    #: the model's own parameters must be positive (checked with the model); the extra
+    #: terms of a diagnosed fit (offset x0, drift, load onset t_on) may be any number
+    parameters: dict[str, Quantity]
     load: Load | None = None
     specimen: Specimen | None = None
     diagnosis: dict[str, Any] = {}
@@ -246,6 +248,10 @@ def _check_model_parameters(entry, path, where):
         if name not in entry.parameters:
             raise InputError(f"missing: model {entry.model} has {', '.join(required)}",
                              file=path, key=f"{where}.parameters.{name}")
+        value = entry.parameters[name].value
+        if not value > 0:
+            raise InputError(f"must be positive, got {value!r}", file=path,
+                             key=f"{where}.parameters.{name}.value")
 
 
 def validate_params(doc, path="params.yaml"):

@@ -233,10 +233,12 @@ def _combine(test, base, members, gained, fits, counts, diagnosis):
     def attempt(key):
         if key in fits or _redundant(key):
             return
-        if key & whitened and len(key - NOT_MATERIAL) > 1:
-            # a material element that whitens alone is not joined by another one: the
-            # pair's only freedom is the degenerate limit (a second KV element as fast
-            # as a spring or as slow as a dashpot), which costs thousands of iterations
+        if key & whitened and len(key - NOT_MATERIAL) > 1 and "second-retardation" in key:
+            # a material element that whitens alone is not joined by a second KV element:
+            # that pair's only freedom is the degenerate limit (a second KV element as
+            # fast as a spring or as slow as a dashpot), which costs thousands of
+            # iterations. Spring and dashpot are tried together: under correlated noise
+            # either alone can look white on a Burgers body
             return
         model, extras = _combined(key)
         fit = _fit(test, model, extras)

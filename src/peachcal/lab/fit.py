@@ -353,16 +353,20 @@ def _creep_report(test, spec, result, extras=()):
         for b in names[i + 1:]:
             r = (result.params[a].correl or {}).get(b)
             correlations[f"{a},{b}"] = None if r is None else float(r)
-    if noise["model"] == "ar1":  # the Gaussian likelihood under the noise, phi counted
-        whitened = _noise.prewhiten(residual, test.t, noise["phi"])
-        aic, bic = information_criteria(float(whitened @ whitened), n, result.nvarys + 1,
-                                        _noise.ar1_log_det(test.t, n, noise["phi"]))
-    else:
-        aic, bic = information_criteria(rss, n, result.nvarys)
+    # AIC and BIC of the least-squares criterion, the same for every model, so that the
+    # diagnosis compares candidates on one footing: each fit estimates its own noise, and
+    # a misfit that an AR(1) with phi -> 1 absorbs would otherwise score as well as the
+    # physics. The likelihood under the estimated noise is recorded beside them.
+    aic, bic = information_criteria(rss, n, result.nvarys)
     statistics = {"rmse": float(np.sqrt(rss / n)), "r2": float(1 - rss / tss) if tss else None,
                   "aic": aic, "bic": bic, "n": int(n),
                   "noise": {key: noise[key] for key in ("model", "phi", "tau_s", "sigma",
                                                         "p_value")}}
+    if noise["model"] == "ar1":  # the Gaussian likelihood under the noise, phi counted
+        whitened = _noise.prewhiten(residual, test.t, noise["phi"])
+        statistics["noise"]["aic"], statistics["noise"]["bic"] = information_criteria(
+            float(whitened @ whitened), n, result.nvarys + 1,
+            _noise.ar1_log_det(test.t, n, noise["phi"]))
     statistics["noise"]["stderr"] = "ols" if gls_phi is None else "gls"
     if gls_phi is not None:  # what the white-noise covariance said, for comparison
         statistics["noise"]["gls_phi"] = float(gls_phi)
