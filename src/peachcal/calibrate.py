@@ -177,8 +177,9 @@ def specimen_from_params(params):
 def calibrate_dem(params, *, dt=None, target=TARGET_RMSE_REL, max_evaluations=200):
     """Iterate the DEM inputs until the DEM creep curve overlays the fitted curve."""
     start = wallclock.perf_counter()
+    params = as_params(params)
     specimen, _ = specimen_from_params(params)
-    model, fitted = _creep_target(as_params(params).creep)
+    model, fitted = _creep_target(params.creep)
     dt = specimen.duration / CALIBRATION_STEPS if dt is None else dt
     times = np.linspace(0.0, specimen.duration, N_TIMES + 1)[1:]
     goal = specimen.force * creep_compliance(model, fitted, times)

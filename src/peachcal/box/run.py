@@ -21,10 +21,11 @@ import pandas as pd
 
 from peachcal import __version__
 from peachcal.box.build import build_box
+from peachcal.box.scene import load_scene
 from peachcal.dem.run import Simulation
 from peachcal.errors import InputError
 from peachcal.files import write_atomic
-from peachcal.params import as_params
+from peachcal.params import as_params, validate_params
 
 __all__ = ["RUN_RECORD", "deformations", "fingerprint", "read_run_record", "run_box",
            "run_record"]
@@ -146,9 +147,6 @@ def read_run_record(run_dir):
     """(params, config, seed, dt) of the run in ``run_dir`` from its run.json, checked:
     a missing, corrupt or foreign run.json, a params document that no longer
     validates, or a scene file changed or gone since the run started is an InputError."""
-    from peachcal.box.scene import load_scene
-    from peachcal.params import validate_params
-
     path = Path(run_dir) / RUN_RECORD
     if not Path(run_dir).is_dir():
         raise InputError("no such run folder", file=run_dir)
