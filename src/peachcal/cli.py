@@ -201,7 +201,7 @@ def _fmt(p, digits=4):
 
 
 def _echo_creep(doc):
-    from peachcal.report.diagnosis import findings_line
+    from peachcal.report.diagnosis import findings_line, population_findings
 
     entries = doc.get("specimens", [doc])
     for entry in entries:
@@ -214,6 +214,9 @@ def _echo_creep(doc):
         params = ", ".join(f"{k} = {_fmt(v)}" for k, v in doc["parameters"].items())
         click.echo(f"population ({doc['population']['n_specimens']} specimens): {params}",
                    err=True)
+        across = population_findings(doc["diagnosis"])
+        if across:
+            click.echo(f"  {across}", err=True)
 
 
 @main.command("fit-friction")

@@ -3,15 +3,25 @@ catalogue (docs/formats.md, effect names) explain it?
 
 Each candidate effect is the fitted model augmented by one element or term; a
 candidate explains the residual when it lowers the BIC by at least
-:data:`MIN_BIC_GAIN` (strong evidence) *and* leaves a residual that the runs and
-Ljung–Box tests call white. The effects that gained :data:`MIN_BIC_GAIN` alone are
-then combined (pairs; triples when nothing simpler explains the residual, from the
-pairs that earned their place but left it structured, and only where the curve holds
-20 samples per parameter): a combination is one
-model with the union of their elements and terms, and it counts under the same rule
-*and* only when it beats each of its parts by :data:`MIN_BIC_GAIN` (every effect
-earns its place). A material effect that whitens the residual alone is combined
-with sensor and load terms only, not with another element.
+:data:`MIN_BIC_GAIN` (strong evidence) *and* leaves a residual that holds no more than
+the noise (lab/noise.residual_structure: the runs and Ljung–Box tests on white noise,
+their prewhitened forms plus a trend and a jump test on OU / AR(1) noise). The effects
+that gained :data:`MIN_BIC_GAIN` alone are then combined (pairs; triples when nothing
+simpler explains the residual, from the pairs that earned their place but left it
+structured, and only where the curve holds 20 samples per parameter): a combination
+is one model with the union of their elements and terms, and it counts under the same
+rule *and* only when it beats each of its parts by :data:`MIN_BIC_GAIN` (every effect
+earns its place). A material effect that whitens the residual alone is combined with
+sensor and load terms only, not with another element.
+
+Every explanation is scored under one noise model (:func:`common_noise`: estimated on
+the residual of the closest fit, the one nearest to the instrument's own noise): the
+least-squares BIC when that noise is white, the exact Gaussian BIC under it when it is
+OU / AR(1) (:func:`scored_bic`). Scoring each fit under its own noise would let a
+misfit that an AR(1) with phi -> 1 absorbs score as well as the physics; scoring all of
+them as if white would count correlated samples as independent evidence and name a
+second element fitted to the noise's slow wander. The pruning of the combinations uses
+the least-squares BIC, the more generous screen.
 
 Among the explanations that count, those whose fitted curves coincide with the best
 one's (RMS difference below :data:`COINCIDENT_SHARE` of the residual sd, BIC within
@@ -19,9 +29,12 @@ one's (RMS difference below :data:`COINCIDENT_SHARE` of the residual sd, BIC wit
 silently: the physically primary one is named (:func:`_primacy`: fewer sensor or
 load-protocol effects first, i.e. material before sensor; then fewer effects, fewer
 parameters, lower BIC) and the others go to ``indistinguishable_with`` with the
-measurement that would separate them (``separate_by``). ``ambiguous_with`` lists the
-effects of every other explanation within :data:`MIN_BIC_GAIN` (coincident ones
-included). A structured residual that nothing whitens is ``unexplained``.
+measurement that would separate them (``separate_by``) and the identifiability of the
+joint model (both explanations in one chain; :func:`joint_information`: its Fisher
+information is singular when the two coincide for every parameter choice).
+``ambiguous_with`` lists the effects of every other explanation within
+:data:`MIN_BIC_GAIN` (coincident ones included). A structured residual that nothing
+whitens is ``unexplained``.
 """
 
 import warnings
@@ -31,11 +44,13 @@ import numpy as np
 
 from peachcal.errors import PeachcalWarning
 from peachcal.lab.creep import chain_elements, chain_model
-from peachcal.lab.fit import EXTRA_TERMS, fit_creep, fit_friction
+from peachcal.lab.fit import EXTRA_TERMS, fit_creep, fit_friction, information_criteria, model_curve
+from peachcal.lab.noise import ar1_log_det, estimate_noise, prewhiten
 
 __all__ = ["CANDIDATES", "COINCIDENT_SHARE", "EFFECTS", "FRICTION_EFFECTS", "MAX_COMBINED",
-           "MIN_BIC_GAIN", "SEPARATE_BY", "diagnose_creep", "diagnose_friction",
-           "diagnose_load_levels"]
+           "MIN_BIC_GAIN", "SECOND_LOAD_LEVEL", "SEPARATE_BY", "UNIDENTIFIABLE_SD", "common_noise",
+           "diagnose_creep", "diagnose_friction", "diagnose_load_levels",
+           "joint_information", "one_load_level", "scored_bic"]
 
 #: creep effect names (the interface; docs/formats.md lists them)
 EFFECTS = ("instantaneous-elasticity", "viscous-flow", "second-retardation", "load-ramp",
@@ -136,26 +151,105 @@ def _order(effects):
     return sorted(effects, key=EFFECTS.index)
 
 
-def _primacy(effects, fit):
+def _primacy(effects, fit, bic):
     """Sort key of coincident explanations: the first is named (material before sensor)."""
-    return (sum(e in NOT_MATERIAL for e in effects), len(effects), len(fit.parameters),
-            fit.statistics["bic"])
+    return (sum(e in NOT_MATERIAL for e in effects), len(effects), len(fit.parameters), bic)
+
+
+def _counts(entry):
+    return entry["bic_gain"] >= MIN_BIC_GAIN and entry["white"] and entry["converged"]
 
 
 def _fit(test, model, extras):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PeachcalWarning)
-        return fit_creep(test, model, extras)
+        return fit_creep(test, model, extras, seeds=False)
 
 
-def _entry(model, extras, fit, base):
+def _entry(model, extras, fit):
     return {"model": model, "extras": list(extras), "rmse": fit.statistics["rmse"],
-            "bic_gain": base.statistics["bic"] - fit.statistics["bic"],
             "white": not fit.residual_tests["structured"], "converged": fit.converged}
 
 
-def _counts(entry):
-    return entry["bic_gain"] >= MIN_BIC_GAIN and entry["white"] and entry["converged"]
+def common_noise(fits):
+    """The noise every explanation is scored under: OU / AR(1) or white
+    (lab/noise.estimate_noise) of the residual of the closest converged fit (least
+    RSS), the one nearest to the instrument's own noise. Returns the noise dict with
+    ``from`` (that fit's model and extra terms)."""
+    closest = min((f for f in fits if f.converged), default=None,
+                  key=lambda f: f.statistics["rmse"])
+    if closest is None:
+        return None
+    noise = estimate_noise(closest.residual, closest.test.t)
+    noise["from"] = closest.model.name + "".join(f"+{x}" for x in closest.extras)
+    return noise
+
+
+def scored_bic(fit, noise):
+    """BIC of ``fit`` under the common ``noise``: the least-squares BIC when it is white;
+    under OU / AR(1) noise the exact Gaussian BIC of the residual with that phi
+    (whitened RSS, the log-determinant and phi counted). Under correlated noise the
+    least-squares BIC counts every sample as independent evidence and overstates a
+    gain about (1 + phi)/(1 - phi)-fold for slow terms (9x at phi = 0.8), so that a
+    second element fitted to the noise's slow wander would pass the rule."""
+    if noise is None or noise["model"] == "white":
+        return fit.statistics["bic"]
+    t, n = fit.test.t, fit.statistics["n"]
+    whitened = prewhiten(fit.residual, t, noise["phi"])
+    return information_criteria(float(whitened @ whitened), n,
+                                fit.statistics["n_varied"] + 1,
+                                ar1_log_det(t, n, noise["phi"]))[1]
+
+
+#: the weakest combination of a joint model's parameters is not identifiable on the test
+#: when its standard error (Fisher information) exceeds this, in scaled parameters: log
+#: of a stiffness, damping or rise time (1 = a factor e), the offset and the drift in
+#: units of the whole response (1 = the whole response)
+UNIDENTIFIABLE_SD = 1.0
+#: relative step of the finite-difference Jacobian (in log parameters)
+_STEP = 1e-5
+
+
+def joint_information(fit, noise):
+    """Is every parameter of ``fit``'s model identifiable on its test?
+
+    The Fisher information of the fitted curve x(theta) in scaled parameters (log of
+    each positive parameter; offset and drift per the whole response) under the
+    ``noise`` (white, or OU / AR(1): the Jacobian's columns prewhitened), I = J^T J /
+    sigma^2. Its smallest eigenvalue is the weakest combination of the parameters; the
+    model is singular on this protocol when that combination's sd 1/sqrt(lambda_min)
+    exceeds :data:`UNIDENTIFIABLE_SD` (e.g. offset and instantaneous spring under a
+    declared step: the same constant column, lambda_min = 0). The onset time is left
+    out (a nuisance of the load timing). Returns ``{"model", "identifiable",
+    "weakest_sd", "weakest"}``, ``weakest`` the parameters loading on that combination
+    (|component| >= 0.3 of the unit eigenvector).
+    """
+    model, test, extras = fit.model, fit.test, fit.extras
+    p = {name: par.value for name, par in fit.parameters.items()}
+    response = float(np.ptp(fit.curve)) or 1.0
+    columns, names = [], []
+    for name in [s.name for s in model.fitted] + (["t_ramp"] if "ramp" in extras else []):
+        up, down = dict(p), dict(p)
+        up[name], down[name] = p[name] * (1 + _STEP), p[name] * (1 - _STEP)
+        columns.append((model_curve(model, up, test, extras)
+                        - model_curve(model, down, test, extras)) / (2 * _STEP))
+        names.append(name)
+    if "offset" in extras:
+        columns.append(np.full(test.t.size, response))
+        names.append("x0")
+    if "drift" in extras:
+        columns.append((test.t - test.t[0]) * response / max(float(np.ptp(test.t)), 1e-300))
+        names.append("v_drift")
+    phi = noise["phi"] if noise is not None and noise["model"] == "ar1" else 0.0
+    sigma = (noise or {}).get("sigma") or fit.statistics["rmse"]
+    jacobian = np.column_stack([prewhiten(c, test.t, phi) for c in columns]) / sigma
+    values, vectors = np.linalg.eigh(jacobian.T @ jacobian)
+    weakest_sd = float(1 / np.sqrt(values[0])) if values[0] > 0 else float("inf")
+    return {"model": model.name + "".join(f"+{x}" for x in extras if x != "onset"),
+            "identifiable": bool(weakest_sd <= UNIDENTIFIABLE_SD),
+            "weakest_sd": weakest_sd,
+            "weakest": {n: float(v) for n, v in zip(names, vectors[:, 0], strict=True)
+                        if abs(v) >= 0.3}}
 
 
 def diagnose_creep(test, base=None):
@@ -171,23 +265,35 @@ def diagnose_creep(test, base=None):
                  "after": dict(before), "candidates": {}, "combinations": {}}
     if not base.residual_tests["structured"]:
         return diagnosis, base
-    fits, counts = {}, {}  # frozenset of effects -> fit, and whether it counts
+    fits = {frozenset(): base}  # frozenset of effects -> fit
     for effect, (model, extras) in CANDIDATES.items():
         if effect == "load-ramp" and not test.step_load:
             continue  # a measured load history already holds the ramp
-        fit = _fit(test, model, extras)
-        key = frozenset({effect})
-        fits[key] = fit
-        diagnosis["candidates"][effect] = entry = _entry(model, extras, fit, base)
+        fits[frozenset({effect})] = _fit(test, model, extras)
+    _combine(test, fits)
+    # every explanation scored under one noise model, then the rule
+    noise = common_noise(list(fits.values()))
+    bic = {key: scored_bic(fit, noise) for key, fit in fits.items()}
+    counts = {}
+    for key, fit in fits.items():
+        if not key:
+            continue
+        model, extras = _combined(key)
+        entry = _entry(model, extras, fit)
+        entry["bic_gain"] = bic[frozenset()] - bic[key]
         counts[key] = _counts(entry)
-    # combined: the effects that gained alone; when no single one explains the residual,
-    # each of those also with the others (a ramp under an instant jump gains nothing alone)
-    gained = [e for e, c in diagnosis["candidates"].items()
-              if c["converged"] and c["bic_gain"] >= MIN_BIC_GAIN]
-    members = [e for e, c in diagnosis["candidates"].items() if c["converged"] and (
-        e in gained or (gained and not any(counts.values())))]
-    _combine(test, base, members, gained, fits, counts, diagnosis)
-    good = sorted((k for k, c in counts.items() if c), key=lambda k: fits[k].statistics["bic"])
+        if len(key) == 1:
+            diagnosis["candidates"][next(iter(key))] = entry
+            continue
+        entry["effects"] = _order(key)
+        entry["bic_gain_over_parts"] = min(
+            bic[p] - bic[key] for p in map(frozenset, combinations(key, len(key) - 1))
+            if p in fits)
+        counts[key] = counts[key] and entry["bic_gain_over_parts"] >= MIN_BIC_GAIN
+        diagnosis["combinations"]["+".join(entry["effects"])] = entry
+    diagnosis["noise"] = None if noise is None else {
+        key: noise[key] for key in ("model", "phi", "tau_s", "sigma", "from")}
+    good = sorted((k for k, c in counts.items() if c), key=bic.get)
     if not good:
         diagnosis["effects"] = [UNEXPLAINED]
         return diagnosis, base
@@ -196,24 +302,36 @@ def diagnose_creep(test, base=None):
     coincident, close = [], []
     for key in good:
         fit = fits[key]
-        if fit.statistics["bic"] - best.statistics["bic"] >= MIN_BIC_GAIN:
+        if bic[key] - bic[good[0]] >= MIN_BIC_GAIN:
             continue
         close.append(key)
         difference = float(np.sqrt(np.mean((fit.curve - best.curve) ** 2)))
         if difference < COINCIDENT_SHARE * sd:
             coincident.append((key, difference / sd if sd > 0 else 0.0))
-    named, _ = min(coincident, key=lambda kd: _primacy(kd[0], fits[kd[0]]))
+    named, _ = min(coincident, key=lambda kd: _primacy(kd[0], fits[kd[0]], bic[kd[0]]))
     # an explanation that is another coincident one plus terms fitted to nothing (offset
     # + flow + a zero drift) is nested, not a rival: not reported
     coincident = [(key, share) for key, share in coincident
                   if not any(_parts(other) < _parts(key) for other, _ in coincident)]
     chosen = fits[named]
     diagnosis["effects"] = _order(named)
-    diagnosis["indistinguishable_with"] = [
-        {"effects": _order(key), "separate_by": separate_by(named, key),
-         "rms_difference_sd": share}
-        for key, share in sorted(coincident, key=lambda kd: fits[kd[0]].statistics["bic"])
-        if key != named]
+    twins = []
+    for key, share in sorted(coincident, key=lambda kd: bic[kd[0]]):
+        if key == named:
+            continue
+        # the joint model (both explanations' elements and terms in one chain): singular
+        # Fisher information when the two coincide for every parameter choice
+        joint = named | key
+        if joint not in fits and not _redundant(joint):
+            fits[joint] = _fit(test, *_combined(joint))
+        if joint not in fits:  # offset + drift: the drift's parts hold the offset's
+            joint = max((k for k in fits if _parts(k) == _parts(named | key)), key=len,
+                        default=None)
+        twins.append({"effects": _order(key), "separate_by": separate_by(named, key),
+                      "rms_difference_sd": share,
+                      "joint": None if joint is None else joint_information(fits[joint],
+                                                                            noise)})
+    diagnosis["indistinguishable_with"] = twins
     ambiguous = []
     for key in close:
         ambiguous += [e for e in _order(key - named) if e not in ambiguous]
@@ -224,38 +342,48 @@ def diagnose_creep(test, base=None):
     return diagnosis, chosen
 
 
-def _combine(test, base, members, gained, fits, counts, diagnosis):
-    """Fit the combinations of ``members`` (pairs, then triples where supported)."""
+def _combine(test, fits):
+    """Fit the combinations worth trying (pairs, then triples where supported), pruned
+    by the single effects' least-squares BIC: a generous screen (under correlated
+    noise it overstates gains), the rule itself is applied afterwards under the common
+    noise (:func:`diagnose_creep`)."""
     n = len(test.t)
+    base = fits[frozenset()]
+    singles = {next(iter(k)): f for k, f in fits.items() if len(k) == 1}
 
-    whitened = {e for e in members if counts[frozenset({e})] and e not in NOT_MATERIAL}
+    def gain(fit, over):
+        return over.statistics["bic"] - fit.statistics["bic"]
+
+    def white(fit):
+        return fit.converged and not fit.residual_tests["structured"]
+
+    gained = [e for e, f in singles.items() if f.converged and gain(f, base) >= MIN_BIC_GAIN]
+    explained = any(white(singles[e]) for e in gained)
+    members = [e for e, f in singles.items() if f.converged and (
+        e in gained or (gained and not explained))]
+    whitened = {e for e in gained if white(singles[e]) and e not in NOT_MATERIAL}
 
     def attempt(key):
+        """Fit ``key``; True when it earned its place but leaves a structured residual."""
         if key in fits or _redundant(key):
-            return
+            return False
         if key & whitened and len(key - NOT_MATERIAL) > 1 and "second-retardation" in key:
             # a material element that whitens alone is not joined by a second KV element:
             # that pair's only freedom is the degenerate limit (a second KV element as
             # fast as a spring or as slow as a dashpot), which costs thousands of
             # iterations. Spring and dashpot are tried together: under correlated noise
             # either alone can look white on a Burgers body
-            return
-        model, extras = _combined(key)
-        fit = _fit(test, model, extras)
-        fits[key] = fit
-        entry = _entry(model, extras, fit, base)
-        parts = [frozenset(p) for p in combinations(key, len(key) - 1)]
-        entry["effects"] = _order(key)
-        entry["bic_gain_over_parts"] = min(
-            fits[p].statistics["bic"] - fit.statistics["bic"] for p in parts if p in fits)
-        earned = entry["bic_gain_over_parts"] >= MIN_BIC_GAIN
-        counts[key] = _counts(entry) and earned
-        diagnosis["combinations"]["+".join(entry["effects"])] = entry
-        return earned and not entry["white"] and entry["converged"]
+            return False
+        fit = fits[key] = _fit(test, *_combined(key))
+        earned = min(gain(fit, fits[frozenset(p)]) for p in combinations(key, len(key) - 1)
+                     if frozenset(p) in fits) >= MIN_BIC_GAIN
+        nonlocal explained
+        explained = explained or (earned and white(fit) and gain(fit, base) >= MIN_BIC_GAIN)
+        return earned and fit.converged and not white(fit)
 
     structured_pairs = [frozenset(pair) for pair in combinations(members, 2)
                         if set(pair) & set(gained) and attempt(frozenset(pair))]
-    if MAX_COMBINED < 3 or any(counts.values()):
+    if MAX_COMBINED < 3 or explained:
         return  # triples only when no single effect and no pair explains the residual
     for pair in structured_pairs:
         for other in members:
@@ -327,6 +455,23 @@ def diagnose_friction(tests, base=None):
 LOAD_ALPHA = 0.01
 
 
+#: the measurement that tests nonlinear-stiffness on specimens all loaded alike
+SECOND_LOAD_LEVEL = ("a second load level (three specimens or more, at loads at least "
+                     "5 % apart)")
+
+
+def one_load_level(fits):
+    """The ``indistinguishable_with`` entry of a population loaded at one level: a
+    stiffness that changes with the load is one number at one load, so
+    ``nonlinear-stiffness`` cannot be told from the linear model; None when the loads
+    span levels (:func:`diagnose_load_levels` then tests it)."""
+    force = np.array([f.test.nominal_force for f in fits])
+    if np.ptp(force) >= 0.05 * force.mean():
+        return None
+    return {"effects": ["nonlinear-stiffness"], "separate_by": SECOND_LOAD_LEVEL,
+            "loads_N": force.tolist()}
+
+
 def diagnose_load_levels(fits):
     """``nonlinear-stiffness``: does the fitted stiffness k change with the load?
 
@@ -334,7 +479,6 @@ def diagnose_load_levels(fits):
     model says k does not depend on F; a regression k = k0 + s (F - F_mean) with
     s significant (p < LOAD_ALPHA) names the effect. Returns a dict or None.
     """
-    import numpy as np
     import statsmodels.api as sm
 
     force = np.array([f.test.nominal_force for f in fits])

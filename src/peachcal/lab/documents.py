@@ -7,7 +7,7 @@ import math
 from datetime import UTC, datetime
 
 from peachcal import __version__
-from peachcal.lab.diagnose import diagnose_load_levels
+from peachcal.lab.diagnose import diagnose_load_levels, one_load_level
 from peachcal.lab.fit import population_summary
 
 __all__ = ["creep_document", "friction_document", "fruit_section", "now", "provenance"]
@@ -99,6 +99,9 @@ def creep_document(fits):
     across = diagnose_load_levels(fits)
     if across is not None:
         doc["diagnosis"]["load_levels"] = across
+    single = one_load_level(fits)
+    if single is not None:  # nonlinear-stiffness is untested: say what would test it
+        doc["diagnosis"]["indistinguishable_with"] = [single]
     notes = [w for s in specimens for w in s.get("warnings", [])]
     if notes:
         doc["warnings"] = notes

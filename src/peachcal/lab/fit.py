@@ -17,6 +17,7 @@ import statsmodels.api as sm
 from peachcal.errors import FitError, InputError, PeachcalWarning
 from peachcal.lab import noise as _noise
 from peachcal.lab.creep import CREEP_MODELS, ParameterSpec, creep_response
+from peachcal.lab.projection import projected_start
 
 __all__ = [
     "CreepFit",
@@ -181,6 +182,12 @@ def _seeds(model, kv_fit):
     raise ValueError(f"no starting points for model {model.name!r}")
 
 
+#: function evaluations per varied parameter (plus one) of the polish from a projected
+#: start: from the projected optimum leastsq converges in a few iterations (5-30
+#: evaluations per parameter measured on the diagnosis benchmark's curves)
+POLISH_EVALUATIONS = 60
+
+
 #: terms beyond the constitutive model that a diagnosis may add (diagnose.py)
 EXTRA_TERMS = {
     "offset": ParameterSpec("x0", "m", "sensor", "displacement offset of the sensor zero"),
@@ -225,26 +232,31 @@ def model_curve(model, p, test, extras=()):
     return x
 
 
-def _minimize(model, test, start, extras=()):
+def _minimize(model, test, start, extras=(), max_nfev=None):
     params = lmfit.Parameters()
     for spec in model.fitted:
         params.add(spec.name, value=start[spec.name], min=0.0)
     for spec, num, den in model.derived:
         params.add(spec.name, expr=f"{num}/{den}")
     if "offset" in extras:
-        params.add("x0", value=float(test.x[0]) if not test.step_load else 0.0)
+        params.add("x0", value=start.get("x0", float(test.x[0]) if not test.step_load
+                                         else 0.0))
     if "drift" in extras:
-        params.add("v_drift", value=0.0)
+        params.add("v_drift", value=start.get("v_drift", 0.0))
     if "ramp" in extras:
-        params.add("t_ramp", value=0.02 * test.load_duration, min=1e-3 * test.load_duration,
-                   max=0.2 * test.load_duration)
+        lo, hi = 1e-3 * test.load_duration, 0.2 * test.load_duration
+        # strictly inside its bounds: leastsq's bound transform cannot leave a bound
+        value = float(np.clip(start.get("t_ramp", 0.02 * test.load_duration), 1.01 * lo,
+                              0.99 * hi))
+        params.add("t_ramp", value=value, min=lo, max=hi)
     if "onset" in extras:
         # with an instant spring and no unloading, the onset trades exactly against
         # k_inst and k (a later onset reads as a larger jump and a smaller creep
         # amplitude): it is then fixed in the middle of its window, not fitted
         lo, hi = test.onset_window
         free = not model.instant or test.recovery.any()
-        params.add("t_on", value=0.5 * (lo + hi), min=lo, max=hi, vary=free)
+        t_on = start.get("t_on", 0.5 * (lo + hi)) if free else 0.5 * (lo + hi)
+        params.add("t_on", value=t_on, min=lo, max=hi, vary=free)
 
     def residual(p):
         return model_curve(model, p.valuesdict(), test, extras) - test.x
@@ -252,27 +264,36 @@ def _minimize(model, test, start, extras=()):
     if not np.all(np.isfinite(residual(params))):
         raise FitError(f"{test.source}: the {model.name} model is not finite at its start")
     if "onset" in extras and free:
-        # the trust-region least squares finds the onset's region first (it handles the
-        # bounds natively; leastsq's transformed bound crawls towards an onset at a
-        # bound, slowly); an onset at a bound is then fixed there (no standard error:
-        # singular covariance), and leastsq refits from that point
-        params = lmfit.minimize(residual, params, method="least_squares").params
+        # without a projected start (lab/projection.py), the trust-region least squares
+        # finds the onset's region first (it handles the bounds natively; leastsq's
+        # transformed bound crawls towards an onset at a bound, slowly); an onset at a
+        # bound is then fixed there (no standard error: singular covariance), and
+        # leastsq refits from that point
+        if "t_on" not in start:
+            params = lmfit.minimize(residual, params, method="least_squares").params
         t_on = params["t_on"].value
         side = lo if t_on - lo < hi - t_on else hi
         if abs(t_on - side) < 1e-3 * (hi - lo):
             params["t_on"].set(value=side, vary=False)
-    result = lmfit.minimize(residual, params, method="leastsq")
+    nvarys = sum(p.vary and p.expr is None for p in params.values())
+    result = lmfit.minimize(residual, params, method="leastsq",
+                            max_nfev=None if max_nfev is None else max_nfev * (nvarys + 1))
     if "onset" in extras and not result.params["t_on"].vary:
         result.params["t_on"].stderr = None  # not fitted
     return result
 
 
-def fit_creep(test, model="kv", extras=(), locate_onset=True):
+def fit_creep(test, model="kv", extras=(), locate_onset=True, seeds=True):
     """Fit ``model`` (a name of :data:`CREEP_MODELS`) to a :class:`CreepTest`, with the
     extra terms of :data:`EXTRA_TERMS` named in ``extras`` (the diagnosis adds those).
 
     A force history whose load lands between two samples (``test.onset_window``) gets
     the ``onset`` term added unless ``locate_onset`` is False: the fit locates t_on.
+
+    The fit starts from the variable-projection optimum (lab/projection.py); when that
+    start's polish fails and ``seeds`` is True, it is retried from fixed seeds around
+    the plain KV fit (slow where an element is degenerate: the diagnosis, which tries
+    a dozen chains per curve, passes False and takes the failure as non-convergence).
     """
     if model not in CREEP_MODELS:
         raise InputError(f"unknown creep model {model!r}: choose one of "
@@ -290,13 +311,22 @@ def fit_creep(test, model="kv", extras=(), locate_onset=True):
         extras = (*extras, "onset")
     load_terms = ("onset",) if "onset" in extras else ()
     k0, b0 = _kv_guess(test)
-    kv = _minimize(CREEP_MODELS["kv"], test, {"k": k0, "b": b0}, load_terms)
     if model == "kv" and extras == load_terms:
-        result = kv
+        result = _minimize(spec, test, {"k": k0, "b": b0}, load_terms)
     else:
-        start = {"k": kv.params["k"].value, "b": kv.params["b"].value,
-                 "duration": test.load_duration}
-        tries = [_minimize(spec, test, s, extras) for s in _seeds(spec, start)]
+        # the variable-projection start (lab/projection.py), polished by a short
+        # leastsq; the fixed seeds around the plain KV fit only when the projection is
+        # degenerate or its polish fails (an element the data do not hold, crawling
+        # towards an infinite stiffness)
+        duration = test.load_duration
+        guess = projected_start(spec, test, extras, {"k": k0, "duration": duration})
+        tries = [] if guess is None else [_minimize(spec, test, guess, extras,
+                                                    max_nfev=POLISH_EVALUATIONS)]
+        if not tries or (seeds and not tries[0].success):
+            kv = _minimize(CREEP_MODELS["kv"], test, {"k": k0, "b": b0}, load_terms)
+            start = {"k": kv.params["k"].value, "b": kv.params["b"].value,
+                     "duration": duration}
+            tries += [_minimize(spec, test, s, extras) for s in _seeds(spec, start)]
         result = min(tries, key=lambda r: (not r.success, r.chisqr))
         if model == "kv2" and result.params["t_rel"].value > result.params["t_rel2"].value:
             swapped = {"k": result.params["k2"].value, "b": result.params["b2"].value,
@@ -326,7 +356,9 @@ def _creep_report(test, spec, result, extras=()):
             return model_curve(spec, p.valuesdict(), test, extras) - test.x
 
         for _ in range(2):  # phi from the OLS residual, then once more from the GLS one
-            refit = _noise.gls_minimize(raw, result.params, test.t, noise["phi"])
+            # from the least-squares optimum: a short polish, as from a projected start
+            refit = _noise.gls_minimize(raw, result.params, test.t, noise["phi"],
+                                        POLISH_EVALUATIONS * (result.nvarys + 1))
             if not refit.success:
                 break
             result, gls_phi = refit, noise["phi"]
@@ -359,7 +391,7 @@ def _creep_report(test, spec, result, extras=()):
     # physics. The likelihood under the estimated noise is recorded beside them.
     aic, bic = information_criteria(rss, n, result.nvarys)
     statistics = {"rmse": float(np.sqrt(rss / n)), "r2": float(1 - rss / tss) if tss else None,
-                  "aic": aic, "bic": bic, "n": int(n),
+                  "aic": aic, "bic": bic, "n": int(n), "n_varied": int(result.nvarys),
                   "noise": {key: noise[key] for key in ("model", "phi", "tau_s", "sigma",
                                                         "p_value")}}
     if noise["model"] == "ar1":  # the Gaussian likelihood under the noise, phi counted

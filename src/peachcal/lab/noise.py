@@ -266,10 +266,11 @@ def residual_structure(residual, t=None, *, alpha=STRUCTURE_ALPHA, lag=LJUNG_BOX
       (whiteness: under correlated noise they only say that the noise is correlated);
     - ``noise``: the noise model of :func:`estimate_noise` (or the one given);
     - ``test``: ``"raw"`` (white noise: the raw tests decide, as before) or
-      ``"prewhitened"`` (OU / AR(1) noise: the three tests below decide, Bonferroni);
+      ``"prewhitened"`` (OU / AR(1) noise: the four tests below decide, Bonferroni);
     - ``whitened_runs_p``: runs test of the innovations' signs; ``whitened_ljung_box_p``:
       Ljung–Box of the innovations, lag - 1 degrees of freedom; ``trend_p``:
-      :func:`trend_test` (all None when the noise is white).
+      :func:`trend_test`; ``jump_p``: the largest innovation against the robust sd
+      (all None when the noise is white).
 
     ``structured`` is True when a deciding p-value is below ``alpha``; on white
     noise and on OU / AR(1) noise it is so in about 2 % of cases.
@@ -277,7 +278,7 @@ def residual_structure(residual, t=None, *, alpha=STRUCTURE_ALPHA, lag=LJUNG_BOX
     residual = np.asarray(residual, dtype=float)
     out = {"structured": None, "runs_p": None, "ljung_box_p": None, "noise": None,
            "test": None, "whitened_runs_p": None, "whitened_ljung_box_p": None,
-           "trend_p": None}
+           "trend_p": None, "jump_p": None}
     if residual.size < 3 * lag or np.ptp(residual) == 0:
         return out
     runs_p, lb_p = _runs_test(residual), _ljung_box(residual, lag, 0)
@@ -289,17 +290,37 @@ def residual_structure(residual, t=None, *, alpha=STRUCTURE_ALPHA, lag=LJUNG_BOX
     innovations = prewhiten(residual, t, noise["phi"])
     w_runs, w_lb = _runs_test(innovations), _ljung_box(innovations, lag, 1)
     trend_p = trend_test(residual, t)
-    # three tests, Bonferroni: each at alpha / 3, so that their joint size stays under alpha
-    out.update(structured=bool(min(w_runs, w_lb, trend_p) < alpha / 3), test="prewhitened",
-               whitened_runs_p=w_runs, whitened_ljung_box_p=w_lb, trend_p=trend_p)
+    jump_p = _largest_innovation_test(innovations)
+    # four tests, Bonferroni: each at alpha / 4, so that their joint size stays under alpha
+    out.update(structured=bool(min(w_runs, w_lb, trend_p, jump_p) < alpha / 4),
+               test="prewhitened", whitened_runs_p=w_runs, whitened_ljung_box_p=w_lb,
+               trend_p=trend_p, jump_p=jump_p)
     return out
 
 
-def gls_minimize(raw_residual, params, t, phi):
+def _largest_innovation_test(innovations):
+    """p-value of the largest innovation: under the noise model the n innovations are
+    independent N(0, sigma^2), so P(max |u| / sigma > z) = 1 - (1 - 2 Phi(-z))^n, with
+    sigma the robust sd (1.4826 MAD) so that the jump itself does not inflate it.
+
+    Why. A jump the model lacks (an instantaneous spring fitted by a KV element, a
+    load that landed between two samples) is one innovation many sigma large. It also
+    dominates the variance that normalises the Ljung–Box correlations, which then see
+    nothing (p = 1.0 on a 0.48 mm jump in 2 um noise), and its few samples barely move
+    the runs test: this test is the one that sees it."""
+    u = innovations - np.median(innovations)
+    sigma = 1.4826 * float(np.median(np.abs(u)))
+    if not sigma > 0:
+        return 1.0
+    one = 2 * ndtr(-float(np.max(np.abs(u))) / sigma)
+    return float(-np.expm1(u.size * np.log1p(-one)))
+
+
+def gls_minimize(raw_residual, params, t, phi, max_nfev=None):
     """Generalised least squares under OU / AR(1) noise of lag-1 correlation ``phi``:
     lmfit (leastsq) of the prewhitened ``raw_residual(params)`` (fit - data), from
-    ``params``. Its covariance, scaled by the reduced chi-square of the whitened
-    residual, is the GLS covariance."""
+    ``params`` (at most ``max_nfev`` evaluations). Its covariance, scaled by the reduced
+    chi-square of the whitened residual, is the GLS covariance."""
     rho = None
 
     def whitened(p):
@@ -309,4 +330,4 @@ def gls_minimize(raw_residual, params, t, phi):
             rho = _coefficients(t, r.size, phi)
         return _whiten(r, rho)
 
-    return lmfit.minimize(whitened, params.copy(), method="leastsq")
+    return lmfit.minimize(whitened, params.copy(), method="leastsq", max_nfev=max_nfev)

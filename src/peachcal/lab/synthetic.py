@@ -7,15 +7,27 @@ only to the caller.
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import lfilter
 
 from peachcal import paper
 from peachcal.lab.creep import CREEP_MODELS, creep_response
 from peachcal.lab.records import CreepTest, FrictionTest
 from peachcal.units import G0
 
-__all__ = ["creep_test", "friction_test", "load_history", "write_creep_csv",
-           "write_friction_csv"]
+__all__ = ["DIAGNOSIS_EFFECTS", "DIAGNOSIS_PROTOCOLS", "ar1_noise", "creep_test",
+           "diagnosis_case", "diagnosis_truths", "friction_test", "load_history",
+           "write_creep_csv", "write_friction_csv"]
 
+
+
+def ar1_noise(n, phi, sd, rng):
+    """n samples of AR(1) noise of marginal sd ``sd``: e_i = phi e_(i-1) + sqrt(1 - phi^2)
+    sd z_i, stationary from the first (white when phi = 0)."""
+    z = rng.normal(0.0, sd, n)
+    if phi == 0:
+        return z
+    return lfilter([np.sqrt(1 - phi**2)], [1.0, -phi], np.r_[z[0] / np.sqrt(1 - phi**2),
+                                                              z[1:]])
 
 
 def load_history(t, force, *, ramp=0.0, unload_at=None, unload_ramp=0.0):
@@ -35,7 +47,7 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=pape
                noise=2e-6, resolution=0.0, seed=0, ramp=0.0, baseline=0.0, recovery=0.0,
                declare_step=None, offset=0.0, drift=0.0, height=paper.SPECIMEN_HEIGHT,
                diameter=paper.SPECIMEN_DIAMETER, source="synthetic.csv", onset=0.0,
-               preload=False):
+               preload=False, phi=0.0):
     """A synthetic :class:`CreepTest` of ``model`` with parameters ``params``.
 
     duration : time under load [s]; rate : sampling rate [Hz]; noise : sd of white
@@ -52,6 +64,9 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=pape
     to the true piecewise-linear load (steps at the onset and the unload); a declared
     step then records the load as a step at t = 0 as the lab would. The defaults
     (0, False) give exactly the curves of the earlier versions.
+
+    phi : lag-1 correlation of the sensor noise, AR(1) of marginal sd ``noise`` (0: white,
+    the same draws as before).
     """
     params = dict(params or {"k": paper.K, "b": paper.B})
     rng = np.random.default_rng(seed)
@@ -72,7 +87,7 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=pape
     else:
         exact = ramp == 0 and declare_step
         x = creep_response(spec, params, t, true_force, step_load=exact)
-    x = x + offset + drift * (t - t[0]) + rng.normal(0.0, noise, t.size)
+    x = x + offset + drift * (t - t[0]) + ar1_noise(t.size, phi, noise, rng)
     if resolution > 0:
         x = np.round(x / resolution) * resolution
     recorded = np.full_like(t, force) if declare_step else true_force
@@ -157,3 +172,55 @@ def write_friction_csv(path, test, *, metadata=None, container_mass=0.0, tare=0.
     _write(path, meta, ["trial", "normal_mass_kg", "hanging_mass_kg"],
            [trials, test.normal / G0, hanging], ["%d", "%.4f", "%.4f"])
 
+
+
+# --- the diagnosis benchmark's curves ----------------------------------------------------
+
+#: the size of each effect in a diagnosis case: fruit-like, each well above the noise
+DIAGNOSIS_SIZES = {"instantaneous-elasticity": {"k_inst": 5 * paper.K},
+                   # flow over the 300 s hold: 10 % of F/k
+                   "viscous-flow": {"b_flow": 300.0 * paper.K / 0.10},
+                   "second-retardation": {"k2": 3 * paper.K, "b2": 3 * paper.K * 150.0},
+                   "load-ramp": {"ramp": 10.0},
+                   "baseline-offset": {"offset": 5e-5},
+                   "sensor-drift": {"drift": 5e-5 / 300.0}}
+DIAGNOSIS_EFFECTS = tuple(DIAGNOSIS_SIZES)
+#: a declared step; an unloaded baseline then a step (force column); creep–recovery
+DIAGNOSIS_PROTOCOLS = ("declared-step", "baseline-step", "creep-recovery")
+
+
+def diagnosis_truths(protocol):
+    """Clean KV, every single effect and every pair the protocol can carry (a measured
+    load history holds its own ramp)."""
+    from itertools import combinations
+
+    usable = [e for e in DIAGNOSIS_EFFECTS if protocol == "declared-step" or e != "load-ramp"]
+    return [(), *((e,) for e in usable), *combinations(usable, 2)]
+
+
+def diagnosis_case(effects, protocol, phi, seed, *, noise=2e-6):
+    """A synthetic creep test of known truth for the diagnosis: the paper's KV element
+    (k = 1044 N/m, b = 38750 N s/m, 2.5 N) plus ``effects`` (names of
+    :data:`DIAGNOSIS_SIZES`, at those sizes), under ``protocol`` (300 s under load at
+    10 Hz; 30 s of baseline before a force column's step; 300 s of recovery after a
+    creep–recovery test's unloading), sensor noise of sd ``noise`` [m], AR(1) with
+    lag-1 correlation ``phi``. Seeded: ``seed``."""
+    from peachcal.lab.creep import chain_model
+
+    params = {"k": paper.K, "b": paper.B}
+    for effect in effects:
+        params.update({k: v for k, v in DIAGNOSIS_SIZES[effect].items()
+                       if k not in ("ramp", "offset", "drift")})
+    model = chain_model("instantaneous-elasticity" in effects,
+                        2 if "second-retardation" in effects else 1, "viscous-flow" in effects)
+    step = protocol == "declared-step"
+    return creep_test(params, model=model, seed=seed, noise=noise, phi=phi,
+                      ramp=DIAGNOSIS_SIZES["load-ramp"]["ramp"] if "load-ramp" in effects
+                      else 0.0,
+                      baseline=0.0 if step else 30.0,
+                      recovery=300.0 if protocol == "creep-recovery" else 0.0,
+                      declare_step=step,
+                      offset=DIAGNOSIS_SIZES["baseline-offset"]["offset"]
+                      if "baseline-offset" in effects else 0.0,
+                      drift=DIAGNOSIS_SIZES["sensor-drift"]["drift"]
+                      if "sensor-drift" in effects else 0.0)

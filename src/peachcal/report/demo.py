@@ -11,7 +11,7 @@ from peachcal.files import shipped_data_dir
 from peachcal.lab.fit import STRUCTURE_ALPHA
 from peachcal.paper import MU_PEACH, B, K
 from peachcal.report.close_loop import close_loop_markdown
-from peachcal.report.diagnosis import findings
+from peachcal.report.diagnosis import findings, population_findings
 
 __all__ = ["box_section", "close_loop_section", "growth", "lab_section"]
 
@@ -305,6 +305,9 @@ def lab_section(creep_doc, friction_doc, calibration, dem, data_dir):
         f = findings(s["diagnosis"])
         lines.append(f"| {s['sample_id']} | {f['found']} | {f['cannot_tell_from']} | "
                      f"{f['measure_next']} |")
+    across = population_findings(creep_doc["diagnosis"])
+    if across:
+        lines += ["", f"Across the specimens: {across}."]
     lines += [
         "",
         "![creep fits](creep_fit.png)",

@@ -4,7 +4,7 @@ the diagnosis document alone (``effects``, ``ambiguous_with``,
 ``indistinguishable_with`` with its ``separate_by``), for the demo report, notebook 01
 and fit-creep's output."""
 
-__all__ = ["findings", "findings_line"]
+__all__ = ["findings", "findings_line", "population_findings"]
 
 
 def _names(effects):
@@ -44,3 +44,24 @@ def findings_line(diagnosis):
     if f["cannot_tell_from"] != "nothing":
         line += f"; cannot be told from: {f['cannot_tell_from']}; to tell: {f['measure_next']}"
     return line
+
+
+def population_findings(diagnosis):
+    """What a population's diagnosis says across specimens (the load levels), in one
+    sentence; None when it says nothing beyond the specimens'."""
+    across = diagnosis.get("load_levels")
+    if across is not None:
+        if across["effects"]:
+            slope = across["added_parameters"]["dk_dF"]
+            return (f"across the load levels ({', '.join(f'{f:.3g}' for f in across['loads_N'])}"
+                    f" N) the stiffness changes with the load: nonlinear-stiffness, dk/dF = "
+                    f"{slope['value']:.3g} ± {slope['stderr']:.2g} 1/m "
+                    f"(p = {across['p_value']:.2g})")
+        return (f"across the load levels the stiffness does not change with the load "
+                f"(p = {across['p_value']:.2g})")
+    for twin in diagnosis.get("indistinguishable_with") or []:
+        loads = twin.get("loads_N") or []
+        at = f" (every specimen at {loads[0]:.3g} N)" if loads else ""
+        return (f"{_names(twin['effects'])} cannot be tested on one load level{at}; to "
+                f"test it: {twin['separate_by']}")
+    return None
