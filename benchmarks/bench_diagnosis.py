@@ -8,9 +8,11 @@ unload), with seeded replicates per cell.
         [--protocols declared-step baseline-step creep-recovery] [--json FILE]
 
 Printed per cell: the share of replicates whose `effects` are exactly the truth
-(named), the share where the truth is named or reported in `indistinguishable_with`
-(named or indistinguishable: the protocol cannot tell), and the share naming anything
-else. Then the recall per effect, the precision per effect (of the curves in which an
+(named), the share where the truth is named, reported in `indistinguishable_with`, or
+one unidentifiable model with the answer (named or indistinguishable: the protocol
+cannot tell; see run_replicate), and the share naming anything else. Sensor-drift
+carries its own offset, so the truth baseline-offset + sensor-drift is named
+sensor-drift. Then the recall per effect, the precision per effect (of the curves in which an
 effect is named, the share whose truth holds it), the false-alarm rate on clean KV
 curves (target <= 1 %) and the time per diagnosis. All curves are synthetic
 (peachcal.lab.synthetic.diagnosis_case, seeds 0..replicates-1 per cell); their sizes
@@ -32,7 +34,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from peachcal.lab.diagnose import diagnose_creep
+from peachcal.lab.diagnose import combined_model, diagnose_creep, joint_information
+from peachcal.lab.fit import fit_creep
 from peachcal.lab.synthetic import (
     DIAGNOSIS_EFFECTS,
     DIAGNOSIS_PROTOCOLS,
@@ -43,8 +46,24 @@ from peachcal.lab.synthetic import (
 EFFECTS, PROTOCOLS, PHI = DIAGNOSIS_EFFECTS, DIAGNOSIS_PROTOCOLS, 0.8
 
 
+def canonical(effects):
+    """The effect names a truth is named by: sensor-drift carries its own offset
+    (x0 + v_drift t), so baseline-offset + sensor-drift is named sensor-drift."""
+    effects = set(effects)
+    if "sensor-drift" in effects:
+        effects.discard("baseline-offset")
+    return effects
+
+
 def run_replicate(job):
-    """One diagnosis: (found effects, the effects of each indistinguishable twin, s)."""
+    """One diagnosis: (found effects, the effects of each indistinguishable twin, whether
+    the truth and the found explanation are one unidentifiable model, seconds, samples).
+
+    When the answer is neither the truth nor a reported twin, the joint model of both
+    (their elements and terms in one chain) is fitted and its Fisher information looked
+    at (diagnose.joint_information): singular means that the truth holds a term the
+    protocol cannot tell from the found ones (an offset beside an instantaneous spring
+    under a declared step), so the answer is as right as the test allows."""
     effects, protocol, phi, seed = job
     test = diagnosis_case(effects, protocol, phi, seed)
     start = time.perf_counter()
@@ -52,30 +71,41 @@ def run_replicate(job):
         warnings.simplefilter("ignore")
         diagnosis, _ = diagnose_creep(test)
     seconds = time.perf_counter() - start
-    twins = [sorted(t.get("effects") or []) for t in diagnosis.get("indistinguishable_with")
-             or []]
-    return sorted(diagnosis.get("effects") or []), twins, seconds, test.t.size
+    found = canonical(diagnosis.get("effects") or [])
+    twins = [canonical(t.get("effects") or []) for t in
+             diagnosis.get("indistinguishable_with") or []]
+    truth = canonical(effects)
+    singular = False
+    if found and truth and found != truth and truth not in twins and \
+            "unexplained" not in found:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            joint = fit_creep(test, *combined_model(found | truth), seeds=False)
+        singular = not joint_information(joint, diagnosis.get("noise"))["identifiable"]
+    return sorted(found), [sorted(t) for t in twins], singular, seconds, test.t.size
 
 
 def cell(effects, protocol, phi, outcomes):
     """The rates of one cell from its replicates' outcomes."""
-    truth = set(effects)
+    truth = canonical(effects)
     named = either = other = 0
     counts = {}
-    for found, twins, _, _ in outcomes:
+    for found, twins, singular, _, _ in outcomes:
         found = set(found)
         twins = [set(t) for t in twins]
-        named += found == truth
-        either += found == truth or truth in twins
-        other += bool(found) and found != truth and truth not in twins
+        right = found == truth
+        told = right or truth in twins or singular
+        named += right
+        either += told
+        other += bool(found) and not told
         for name in found:
             counts[name] = counts.get(name, 0) + 1
     n = len(outcomes)
     return {"effects": list(effects), "protocol": protocol, "phi": phi, "replicates": n,
             "named": named / n, "named_or_indistinguishable": either / n, "other": other / n,
             "named_counts": counts,
-            "seconds_per_diagnosis": float(np.mean([o[2] for o in outcomes])),
-            "samples": int(outcomes[0][3])}
+            "seconds_per_diagnosis": float(np.mean([o[3] for o in outcomes])),
+            "samples": int(outcomes[0][4])}
 
 
 def summarise(cells):

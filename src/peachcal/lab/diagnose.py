@@ -48,8 +48,9 @@ from peachcal.lab.fit import EXTRA_TERMS, fit_creep, fit_friction, information_c
 from peachcal.lab.noise import ar1_log_det, estimate_noise, prewhiten
 
 __all__ = ["CANDIDATES", "COINCIDENT_SHARE", "EFFECTS", "FRICTION_EFFECTS", "MAX_COMBINED",
-           "MIN_BIC_GAIN", "SECOND_LOAD_LEVEL", "SEPARATE_BY", "UNIDENTIFIABLE_SD", "common_noise",
-           "diagnose_creep", "diagnose_friction", "diagnose_load_levels",
+           "MIN_BIC_GAIN", "SECOND_LOAD_LEVEL", "SEPARATE_BY", "UNIDENTIFIABLE_SD",
+           "combined_model", "common_noise", "diagnose_creep", "diagnose_friction",
+           "diagnose_load_levels",
            "joint_information", "one_load_level", "scored_bic"]
 
 #: creep effect names (the interface; docs/formats.md lists them)
@@ -127,8 +128,9 @@ def _parts(effects):
     return frozenset(parts)
 
 
-def _combined(effects):
-    """(creep model, extra terms) of a set of effects together."""
+def combined_model(effects):
+    """(creep model name, extra terms) of a set of effects together: one chain with the
+    union of their elements and terms (sensor-drift holds the offset's term)."""
     parts = _parts(effects)
     model = chain_model("instant" in parts, 2 if "kv2" in parts else 1, "flow" in parts)
     return model, tuple(e for e in EXTRA_TERMS if e in parts)
@@ -278,7 +280,7 @@ def diagnose_creep(test, base=None):
     for key, fit in fits.items():
         if not key:
             continue
-        model, extras = _combined(key)
+        model, extras = combined_model(key)
         entry = _entry(model, extras, fit)
         entry["bic_gain"] = bic[frozenset()] - bic[key]
         counts[key] = _counts(entry)
@@ -323,7 +325,7 @@ def diagnose_creep(test, base=None):
         # Fisher information when the two coincide for every parameter choice
         joint = named | key
         if joint not in fits and not _redundant(joint):
-            fits[joint] = _fit(test, *_combined(joint))
+            fits[joint] = _fit(test, *combined_model(joint))
         if joint not in fits:  # offset + drift: the drift's parts hold the offset's
             joint = max((k for k in fits if _parts(k) == _parts(named | key)), key=len,
                         default=None)
@@ -357,10 +359,12 @@ def _combine(test, fits):
     def white(fit):
         return fit.converged and not fit.residual_tests["structured"]
 
-    gained = [e for e, f in singles.items() if f.converged and gain(f, base) >= MIN_BIC_GAIN]
+    # a single effect that gains without converging is kept: an effect present but
+    # degenerate alone (a second KV element fitted to a drift: tau2 -> infinity) is
+    # what its pair with the missing term needs; a combination must still converge
+    gained = [e for e, f in singles.items() if gain(f, base) >= MIN_BIC_GAIN]
     explained = any(white(singles[e]) for e in gained)
-    members = [e for e, f in singles.items() if f.converged and (
-        e in gained or (gained and not explained))]
+    members = [e for e in singles if e in gained or (gained and not explained)]
     whitened = {e for e in gained if white(singles[e]) and e not in NOT_MATERIAL}
 
     def attempt(key):
@@ -374,7 +378,7 @@ def _combine(test, fits):
             # iterations. Spring and dashpot are tried together: under correlated noise
             # either alone can look white on a Burgers body
             return False
-        fit = fits[key] = _fit(test, *_combined(key))
+        fit = fits[key] = _fit(test, *combined_model(key))
         earned = min(gain(fit, fits[frozenset(p)]) for p in combinations(key, len(key) - 1)
                      if frozenset(p) in fits) >= MIN_BIC_GAIN
         nonlocal explained

@@ -38,6 +38,8 @@ __all__ = ["ABSENT", "projected_start"]
 
 #: compliance of an element the data do not support, relative to the plain KV's
 ABSENT = 1e-2
+#: ridge of the linear solve, relative to the data's norm (a bias of ~1e-8 of the RSS)
+RIDGE = 1e-4
 #: retardation times on the coarse grid
 _GRID = 16
 
@@ -77,14 +79,22 @@ def _columns(model, test, extras, taus, times):
 
 
 def _solve(a, y, lower):
-    """Bounded linear least squares on unit-norm columns: (coefficients, residual)."""
+    """Bounded linear least squares on unit-norm columns: (coefficients, residual).
+
+    A small ridge (:data:`RIDGE` on the unit-norm columns) keeps the solution finite
+    where two columns coincide on the protocol (a flow dashpot and a drift under a
+    declared step: F t and t): the unregularised solver splits such a pair into two
+    huge opposite coefficients, whose cancellation the full fit then loses."""
     norm = np.linalg.norm(a, axis=0)
     norm[norm == 0] = 1.0
     scaled = a / norm
+    m = scaled.shape[1]
+    augmented = np.vstack([scaled, RIDGE * np.linalg.norm(y) * np.eye(m)])
+    target = np.r_[y, np.zeros(m)]
     if np.all(np.isinf(lower)):
-        c = np.linalg.lstsq(scaled, y, rcond=None)[0]
+        c = np.linalg.lstsq(augmented, target, rcond=None)[0]
     else:
-        c = lsq_linear(scaled, y, bounds=(lower, np.inf), method="bvls").x
+        c = lsq_linear(augmented, target, bounds=(lower, np.inf), method="bvls").x
     return c / norm, scaled @ c - y
 
 
