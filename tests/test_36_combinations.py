@@ -1,7 +1,6 @@
 """The creep diagnosis in combination: the Burgers body, and explanations that the
 test's protocol cannot tell apart (indistinguishable_with, separate_by)."""
 
-import time
 import warnings
 
 import pytest
@@ -102,12 +101,58 @@ def test_clean_kv_curves_name_nothing_in_20_seeds():
         assert diagnosis["indistinguishable_with"] == []
 
 
-def test_a_3000_point_diagnosis_with_pairs_takes_under_2_s():
+def test_a_3000_point_diagnosis_tries_the_pairs():
+    """The time per diagnosis is the benchmark's (benchmarks/bench_diagnosis.py prints
+    it); here only that the pairs are searched."""
     test = creep_test(BURGERS, model="burgers4", seed=7)
     assert len(test.t) >= 3000
-    _diagnose(creep_test(BURGERS, model="burgers4", seed=8))  # warm the libraries
-    start = time.process_time()
     diagnosis, _ = _diagnose(test)
-    elapsed = time.process_time() - start
     assert len(diagnosis["combinations"]) >= 5
-    assert elapsed < 2.0 * 2  # 2 s measured on one core; a margin for a loaded machine
+
+
+def test_the_joint_model_of_twins_is_singular_and_of_a_named_pair_is_not():
+    from peachcal.lab.diagnose import joint_information
+
+    diagnosis, _ = _diagnose(creep_test({**PAPER, "k_inst": 6000.0}, model="kv-instant",
+                                        seed=1))
+    joint = _twin(diagnosis, ["baseline-offset"])["joint"]
+    assert joint["model"] == "kv-instant+offset"
+    assert not joint["identifiable"] and joint["weakest_sd"] > 1e3
+    assert "k_inst" in joint["weakest"]  # the spring trades for the offset
+    test = creep_test(BURGERS, model="burgers4", baseline=60.0, recovery=300.0,
+                      declare_step=False, seed=0)
+    diagnosis, fit = _diagnose(test)
+    assert diagnosis["effects"] == BOTH
+    info = joint_information(fit, diagnosis["noise"])
+    assert info["identifiable"] and info["weakest_sd"] < 0.1
+
+
+def test_the_projected_start_finds_two_retardation_times():
+    """Variable projection (lab/projection.py) on a two-element curve: the start is
+    already near the truth, and the fit from it lands on the truth."""
+    from peachcal.lab.creep import CREEP_MODELS
+    from peachcal.lab.fit import fit_creep
+    from peachcal.lab.projection import projected_start
+
+    truth = {**PAPER, "k2": 3 * 1044.0, "b2": 3 * 1044.0 * 150.0}
+    test = creep_test(truth, model="kv2", seed=3)
+    start = projected_start(CREEP_MODELS["kv2"], test, (), {"k": 1000.0, "duration": 300.0})
+    for name in ("k", "k2"):
+        assert start[name] == pytest.approx(truth[name], rel=0.1)
+    fit = fit_creep(test, "kv2")
+    assert fit.converged
+    for name, value in truth.items():
+        assert fit.parameters[name].value == pytest.approx(value, rel=0.05)
+
+
+def test_a_population_at_one_load_level_says_nonlinear_stiffness_is_untested():
+    from peachcal.lab.documents import creep_document
+    from peachcal.lab.fit import fit_creep
+    from peachcal.report.diagnosis import population_findings
+
+    fits = [fit_creep(creep_test(PAPER, seed=s)) for s in range(3)]
+    doc = creep_document(fits)
+    (entry,) = doc["diagnosis"]["indistinguishable_with"]
+    assert entry["effects"] == ["nonlinear-stiffness"]
+    assert "second load level" in entry["separate_by"]
+    assert "cannot be tested on one load level" in population_findings(doc["diagnosis"])

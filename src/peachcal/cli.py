@@ -383,6 +383,122 @@ def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, 
                    f"wrote {run_dir}", err=True)
 
 
+@main.command("ensemble")
+@click.argument("params_file", metavar="PARAMS", type=click.Path(path_type=Path))
+@click.option("--replicates", type=int, default=20, show_default=True,
+              help="Number of box replicates.")
+@click.option("--out", "out_dir", type=click.Path(path_type=Path),
+              help="Ensemble folder to write (required unless --resume).")
+@click.option("--vary", default="population", show_default=True,
+              help="What each replicate draws, comma-separated: population (per-fruit "
+                   "materials from the creep population), diameters, uncertainty (kn, cn, "
+                   "c_flow from their standard errors).")
+@click.option("--scene", "scene_file", type=click.Path(path_type=Path),
+              help="Scene YAML (default: the shipped data/scenes/pinto2018.yaml).")
+@click.option("--snapshots", help="Snapshot times [s] of vibration, e.g. 3600,5400,7200.")
+@click.option("--settle", type=float, help="Settling time before the vibration [s].")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Root seed: replicate i is the same whatever the number of workers.")
+@click.option("--workers", type=int, help="Local worker processes (default: all cores).")
+@click.option("--scheduler", help="Address of an existing Dask scheduler, e.g. "
+                                  "tcp://host:8786 (instead of local workers).")
+@click.option("--resume", "resume_dir", type=click.Path(path_type=Path),
+              help="Complete the ensemble in this folder: only the missing replicates run.")
+@click.option("--dt", type=float, default=None, help="DEM step [s] (default: automatic).")
+@click.option("--json", "as_json", is_flag=True, help="Print ensemble.json on stdout.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_guarded
+def ensemble_cmd(params_file, replicates, out_dir, vary, scene_file, snapshots, settle, seed,
+                 workers, scheduler, resume_dir, dt, as_json, quiet):
+    """Run many box replicates on Dask; write the bands of fruit deformation."""
+    import json
+    import os
+
+    from peachcal.box.ensemble import run_ensemble
+    from peachcal.box.scene import load_scene
+    from peachcal.files import default_scene, emit, write_atomic
+    from peachcal.params import load_params
+
+    if resume_dir is not None:
+        out_dir = resume_dir
+        record = Path(out_dir) / "ensemble_inputs.json"
+        if not record.is_file():
+            raise InputError("no ensemble_inputs.json: not an ensemble folder", file=out_dir)
+        inputs = json.loads(record.read_text(encoding="utf-8"))
+        params_file, scene_file = Path(inputs["params_file"]), Path(inputs["scene_file"])
+        replicates, vary, seed = inputs["replicates"], ",".join(inputs["vary"]), inputs["seed"]
+        snapshots, settle, dt = inputs["snapshots"], inputs["settle"], inputs["dt"]
+    if out_dir is None:
+        raise InputError("give --out DIR (or --resume DIR)")
+    if replicates < 1:
+        raise InputError(f"--replicates must be 1 or more, got {replicates}", key="--replicates")
+    if workers is not None and workers < 1:
+        raise InputError(f"--workers must be 1 or more, got {workers}", key="--workers")
+    if dt is not None and not dt > 0:
+        raise InputError(f"--dt must be positive, got {dt!r}", key="--dt")
+    params = load_params(params_file)
+    scene_file = Path(scene_file or default_scene())
+    config = load_scene(scene_file)
+    if snapshots:
+        config.snapshots = (_seconds_list(snapshots) if isinstance(snapshots, str)
+                            else list(snapshots))
+    if settle is not None:
+        if settle < 0:
+            raise InputError(f"--settle must be >= 0, got {settle!r}", key="--settle")
+        config.settle = settle
+    names = tuple(v.strip() for v in vary.split(",") if v.strip())
+    workers = workers or (None if scheduler else os.cpu_count() or 1)
+    out_dir = Path(out_dir)
+    created = not out_dir.exists()
+    show = not (quiet or as_json) and sys.stderr.isatty()
+    bar = None
+    if show:
+        from tqdm import tqdm
+
+        bar = tqdm(total=replicates, unit="replicate", file=sys.stderr, dynamic_ncols=True)
+
+    def progress(done, total):
+        if bar is not None:
+            bar.update(done - bar.n)
+
+    from peachcal.report.files import ensemble_figures
+
+    try:
+        if created:
+            out_dir.mkdir(parents=True)
+        write_atomic(out_dir / "ensemble_inputs.json", json.dumps({
+            "params_file": str(Path(params_file).resolve()),
+            "scene_file": str(scene_file.resolve()), "replicates": replicates,
+            "vary": list(names), "seed": seed, "snapshots": list(config.snapshots),
+            "settle": config.settle, "dt": dt}, indent=2) + "\n")
+        doc = run_ensemble(params, config, out_dir, replicates=replicates, seed=seed,
+                           vary=names, workers=workers, scheduler=scheduler,
+                           resume=resume_dir is not None, dt=dt, progress=progress,
+                           render=ensemble_figures)
+    except PeachcalError:
+        if created:
+            shutil.rmtree(out_dir, ignore_errors=True)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    emit(doc, as_json=as_json, stream=sys.stdout)
+    if not as_json:
+        last = max(config.snapshots)
+        for pct, bands in doc["quantiles"].items():
+            b = bands.get(f"{last:g}")
+            if b:
+                click.echo(f"{pct} at {last:g} s: 90 % band {b['q05']:.3f}-{b['q95']:.3f} mm, "
+                           f"median {b['q50']:.3f} mm ({b['n']} fruits)", err=True)
+        click.echo(f"ensemble: {doc['completed']} of {replicates} replicates in "
+                   f"{doc['wall_time_s']:.1f} s wall; wrote {out_dir}", err=True)
+    if doc["failed"]:
+        for f in doc["failed"]:
+            click.echo(f"peachcal: error: replicate {f['replicate']} failed twice: "
+                       f"{f['error']}", err=True)
+        raise SystemExit(1)
+
+
 @main.command("validate")
 @click.argument("run_dir", metavar="RUN", type=click.Path(path_type=Path))
 @click.option("--measured", required=True, type=click.Path(path_type=Path),

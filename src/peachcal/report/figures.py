@@ -8,7 +8,8 @@ from pathlib import Path
 from peachcal.report.labels import MODEL_LABELS
 
 __all__ = ["box_map_figure", "box_ranges_figure", "calibration_figure", "close_loop_figure",
-           "creep_figure", "figure_bytes", "friction_figure", "validation_figure"]
+           "creep_figure", "ensemble_bands_figure", "figure_bytes", "friction_figure",
+           "validation_figure"]
 
 
 def _figure(**kwargs):
@@ -166,6 +167,37 @@ def box_ranges_figure(frame, paper_ranges=None):
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("deformation [mm]")
     axes[0].legend(fontsize=7)
+    return fig
+
+
+def ensemble_bands_figure(doc, paper_ranges=None):
+    """An ensemble's bands of fruit deformation over the snapshots, per contact point:
+    the 90 % band (q05-q95), the 50 % band (q25-q75) and the median, with the paper's
+    measured ranges when given (a DataFrame of data/box)."""
+    fig = _figure(figsize=(10, 4))
+    axes = fig.subplots(1, 3, sharey=True)
+    for ax, pct in zip(axes, ("PCT1", "PCT2", "PCT3"), strict=True):
+        bands = doc["quantiles"].get(pct, {})
+        snaps = sorted(bands, key=float)
+        t = [float(s) for s in snaps]
+        q = {name: [bands[s][name] for s in snaps] for name in ("q05", "q25", "q50", "q75",
+                                                                 "q95")}
+        if t:
+            ax.fill_between(t, q["q05"], q["q95"], alpha=0.25, label="90 % band")
+            ax.fill_between(t, q["q25"], q["q75"], alpha=0.4, label="50 % band")
+            ax.plot(t, q["q50"], "-", lw=1.5, label="median")
+        if paper_ranges is not None:
+            rows = paper_ranges[paper_ranges.pct == pct]
+            for k, (_, r) in enumerate(rows.iterrows()):
+                ax.plot([r.duration_s] * 2, [r.exp_min_mm, r.exp_max_mm], "k-", lw=3,
+                        alpha=0.6, label="measured range" if k == 0 else None)
+        ax.set_xlabel("duration [s]")
+        ax.set_title(pct)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("deformation [mm]")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{doc['completed']} replicates, varying {', '.join(doc['vary']) or 'nothing'}",
+                 fontsize=9)
     return fig
 
 

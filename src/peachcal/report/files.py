@@ -8,7 +8,7 @@ from peachcal.files import shipped_data_dir
 from peachcal.report import figures
 from peachcal.report.close_loop import close_loop_markdown
 
-__all__ = ["box_run_figures", "close_loop_files", "paper_ranges"]
+__all__ = ["box_run_figures", "close_loop_files", "ensemble_figures", "paper_ranges"]
 
 
 def paper_ranges():
@@ -27,6 +27,13 @@ def box_run_figures(frame, config):
                 figures.box_map_figure(final, config), "x.png"),
             "deformation_ranges.png": figures.figure_bytes(
                 figures.box_ranges_figure(frame, paper_ranges()), "x.png")}
+
+
+def ensemble_figures(frame, doc):
+    """The ensemble folder's figure: the bands over duration beside the paper's
+    measured ranges."""
+    return {"ensemble_bands.png": figures.figure_bytes(
+        figures.ensemble_bands_figure(doc, paper_ranges()), "x.png")}
 
 
 def close_loop_files(doc):

@@ -1,0 +1,68 @@
+"""Box replicates per hour on dask.distributed at 1 and 2 local worker processes, the
+speed-up of 2 over 1 (target >= 1.7x), whether both give the same per-replicate
+numbers, and the box run's microseconds per DEM step inside a replicate.
+
+    python benchmarks/bench_ensemble.py [--replicates 6] [--vibrate 60] [--settle 20]
+
+The scene is the shipped paper box (24 peaches, 12 Hz, 1 mm), shortened to
+``--settle`` s of settling and ``--vibrate`` s of vibration so that the benchmark runs
+in minutes; per-fruit materials and diameters vary (a synthetic five-specimen creep
+population, seed 3, tests/population.py's generator, calibrated here). Figures are
+printed, never asserted. On a shared machine the 2-worker figure needs two idle cores.
+"""
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from peachcal.box.ensemble import run_ensemble  # noqa: E402
+from peachcal.box.scene import load_scene  # noqa: E402
+from tests.population import calibrated_population  # noqa: E402
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--replicates", type=int, default=6)
+    parser.add_argument("--vibrate", type=float, default=60.0, help="vibration [s]")
+    parser.add_argument("--settle", type=float, default=20.0, help="settling [s]")
+    args = parser.parse_args()
+    params = calibrated_population(3, 0.12)
+    config = load_scene(ROOT / "data" / "scenes" / "pinto2018.yaml")
+    config.settle, config.snapshots = args.settle, [args.vibrate / 2, args.vibrate]
+    config.checkpoint_every = args.vibrate
+    # warm the Numba cache once, outside the timings
+    with tempfile.TemporaryDirectory() as tmp:
+        run_ensemble(params, config, Path(tmp) / "warm", replicates=1, workers=1,
+                     vary=("population",))
+    rates, frames = {}, {}
+    for workers in (1, 2):
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            doc = run_ensemble(params, config, Path(tmp) / "e", replicates=args.replicates,
+                               seed=11, workers=workers, vary=("population", "diameters"))
+            wall = time.perf_counter() - start
+            frames[workers] = pd.read_csv(Path(tmp) / "e" / "deformations.csv")
+            summaries = [pd.read_json(p, typ="series") for p in
+                         sorted((Path(tmp) / "e" / "replicates").glob("*/summary.json"))]
+        rates[workers] = args.replicates / wall * 3600
+        steps = sum(int(s["steps"]) for s in summaries)
+        step_wall = sum(float(s["wall_time_s"]) for s in summaries)
+        print(f"{workers} worker(s): {args.replicates} replicates in {wall:.1f} s wall "
+              f"({doc['completed']} completed) = {rates[workers]:.0f} replicates/hour; "
+              f"box run {step_wall / steps * 1e6:.2f} us per step inside the replicates")
+    same = frames[1].equals(frames[2])
+    print(f"2 workers / 1 worker: {rates[2] / rates[1]:.2f}x (target >= 1.7x); "
+          f"per-replicate numbers identical: {same}")
+    print(f"scene: {config.settle:g} s settling + {args.vibrate:g} s vibration of the paper "
+          f"box per replicate")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,147 @@
+"""``ensemble`` (issue 11): box replicates on dask.distributed, seeded per replicate,
+bands of deformation with a width from the creep population, resume, failures kept."""
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from peachcal.box import ensemble as ens
+from peachcal.box.scene import load_scene
+from peachcal.files import dump_yaml
+from tests.population import calibrated_population
+
+VARY = ("population", "diameters", "uncertainty")
+
+
+@pytest.fixture(scope="module")
+def params():
+    return calibrated_population(3, 0.12)
+
+
+@pytest.fixture
+def config(data_dir):
+    config = load_scene(data_dir / "scenes" / "pinto2018.yaml")
+    config.settle, config.snapshots, config.checkpoint_every = 20.0, [2.0, 4.0], 2.0
+    return config
+
+
+@pytest.fixture(scope="module")
+def client():
+    from dask.distributed import Client
+
+    with Client(processes=False, n_workers=1, threads_per_worker=1,
+                dashboard_address=":0") as c:
+        yield c
+
+
+def _per_replicate(out_dir):
+    frame = pd.read_csv(out_dir / "deformations.csv")
+    return frame.sort_values(["replicate", "snapshot_s", "fruit_id", "pct"]).reset_index(
+        drop=True)
+
+
+def test_replicate_draws_depend_on_the_seed_only():
+    seqs = ens.replicate_seeds(7, 4)
+    again = ens.replicate_seeds(7, 10)  # more replicates: the first four unchanged
+    assert [s.generate_state(2).tolist() for s in seqs] == [
+        s.generate_state(2).tolist() for s in again[:4]]
+    assert len({tuple(s.generate_state(2)) for s in seqs}) == 4
+
+
+def test_uncertainty_draws_the_calibrated_inputs(params, config):
+    seq = ens.replicate_seeds(0, 1)[0]
+    doc, scene, _ = ens.replicate_inputs(params, config, ("uncertainty",), seq)
+    kn = params["dem"]["kn"]
+    assert doc["dem"]["kn"]["value"] != kn["value"]
+    assert abs(doc["dem"]["kn"]["value"] - kn["value"]) < 6 * kn["stderr"]
+    assert params["dem"]["kn"]["value"] == kn["value"]  # the input is not changed
+    assert scene.material == config.material
+    _, scene, _ = ens.replicate_inputs(params, config, ("population", "diameters"), seq)
+    assert (scene.material, scene.diameters) == ("per-fruit", "sampled")
+
+
+def test_bands_have_width_and_resume_gives_the_same_numbers(tmp_path, params, config,
+                                                            client):
+    doc = ens.run_ensemble(params, config, tmp_path / "a", replicates=3, seed=1, vary=VARY,
+                           client=client)
+    assert doc["completed"] == 3 and doc["failed"] == []
+    band = doc["quantiles"]["PCT1"]["4"]
+    assert band["q95"] > band["q05"] > 0 and band["n"] == 3 * 12
+    assert band["min"] <= band["q05"] <= band["q50"] <= band["q95"] <= band["max"]
+    whole = _per_replicate(tmp_path / "a")
+    assert sorted(whole.replicate.unique()) == [0, 1, 2]
+    # the replicates differ (their draws do), and replicate 1 alone, resumed, is the same
+    assert not whole[whole.replicate == 0].deformation_mm.reset_index(drop=True).equals(
+        whole[whole.replicate == 1].deformation_mm.reset_index(drop=True))
+    import shutil
+
+    shutil.rmtree(tmp_path / "a" / "replicates" / "0001")
+    again = ens.run_ensemble(params, config, tmp_path / "a", replicates=3, seed=1, vary=VARY,
+                             client=client, resume=True)
+    assert again["completed"] == 3
+    pd.testing.assert_frame_equal(_per_replicate(tmp_path / "a"), whole)
+
+
+def test_a_failing_replicate_is_reported_not_dropped(tmp_path, params, config, client,
+                                                     monkeypatch):
+    real = ens.run_replicate
+
+    def flaky(params, config, vary, index, sequence, dt=None):
+        if index == 1:
+            raise RuntimeError("the solver failed")
+        return real(params, config, vary, index, sequence, dt)
+
+    monkeypatch.setattr(ens, "run_replicate", flaky)
+    doc = ens.run_ensemble(params, config, tmp_path / "f", replicates=2, seed=0,
+                           vary=("population",), client=client)
+    assert doc["completed"] == 1
+    assert doc["failed"] == [{"replicate": 1, "error": "RuntimeError: the solver failed"}]
+
+
+def test_two_worker_processes_give_the_numbers_of_one(tmp_path, params, config, client):
+    """Real worker processes (the inputs and results are pickled) against the
+    in-process client: the same per-replicate numbers."""
+    ens.run_ensemble(params, config, tmp_path / "one", replicates=2, seed=3,
+                     vary=("population",), client=client)
+    doc = ens.run_ensemble(params, config, tmp_path / "two", replicates=2, seed=3,
+                           vary=("population",), workers=2)
+    assert doc["workers"] == 2 and doc["completed"] == 2
+    pd.testing.assert_frame_equal(_per_replicate(tmp_path / "two"),
+                                  _per_replicate(tmp_path / "one"))
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "peachcal.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--replicates", "0"], "--replicates must be 1 or more"),
+    (["--vary", "colour"], "unknown --vary 'colour'"),
+    (["--workers", "0"], "--workers must be 1 or more"),
+])
+def test_ensemble_bad_input_is_one_line_and_leaves_nothing(tmp_path, params, args, fragment):
+    path = tmp_path / "params.yaml"
+    path.write_text(dump_yaml(params))
+    out = tmp_path / "ens"
+    result = _cli("ensemble", path, "--out", out, *args)
+    assert result.returncode == 2, result.stderr
+    assert fragment in result.stderr and "Traceback" not in result.stderr
+    assert not out.exists()
+
+
+def test_ensemble_command_writes_the_folder(tmp_path, params, data_dir):
+    path = tmp_path / "params.yaml"
+    path.write_text(dump_yaml(params))
+    out = tmp_path / "ens"
+    result = _cli("ensemble", path, "--out", out, "--replicates", "2", "--workers", "1",
+                  "--snapshots", "2,4", "--settle", "20", "--json")
+    assert result.returncode == 0, result.stderr
+    doc = json.loads(result.stdout)
+    assert doc["completed"] == 2 and set(doc["quantiles"]) == {"PCT1", "PCT2", "PCT3"}
+    for name in ("ensemble.json", "deformations.csv", "ensemble_bands.png",
+                 "ensemble_inputs.json", "replicates/0000/summary.json"):
+        assert (out / name).is_file(), name
