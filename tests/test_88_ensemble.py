@@ -145,3 +145,37 @@ def test_ensemble_command_writes_the_folder(tmp_path, params, data_dir):
     for name in ("ensemble.json", "deformations.csv", "ensemble_bands.png",
                  "ensemble_inputs.json", "replicates/0000/summary.json"):
         assert (out / name).is_file(), name
+
+
+def test_validate_scores_an_ensemble_against_ranges_and_per_fruit_values(tmp_path, params,
+                                                                         config, client):
+    from peachcal.box.validate import validate
+
+    out = tmp_path / "e"
+    ens.run_ensemble(params, config, out, replicates=4, seed=2, vary=VARY, client=client)
+    frame = pd.read_csv(out / "deformations.csv")
+    last = frame[frame.snapshot_s == 4.0]
+    band = last[last.pct == "PCT1"].deformation_mm.quantile([0.05, 0.95]).to_numpy()
+    ranges = tmp_path / "ranges.csv"
+    # a measured range exactly the band's lower half: covered entirely
+    ranges.write_text("duration_s,pct,exp_min_mm,exp_max_mm\n"
+                      f"4,PCT1,{band[0]:.6f},{(band[0] + band[1]) / 2:.6f}\n")
+    doc, _ = validate(out, ranges)
+    entry = doc["ensemble"]["per_pct"]["PCT1"]["4"]
+    assert doc["ensemble"]["replicates"] == 4
+    assert entry["coverage"] == pytest.approx(1.0, abs=1e-3)
+    assert entry["min"]["crps_mm"] >= 0 and entry["max"]["interval_score_mm"] >= 0
+    # per fruit: the replicates' median at each position measured, so every value is
+    # inside its band and the CRPS is small against the band's width
+    median = last.groupby(["layer", "row", "col", "pct"], as_index=False).deformation_mm.median()
+    median["position"] = (median.row - 1) * config.columns + median.col
+    rows = [f"4,{r.pct},{r.layer},{r.position},{r.deformation_mm:.6f}"
+            for r in median.itertuples()]
+    per_fruit = tmp_path / "fruits.csv"
+    per_fruit.write_text("duration_s,pct,layer,position,deformation_mm\n" + "\n".join(rows)
+                         + "\n")
+    doc, _ = validate(out, per_fruit)
+    scores = doc["ensemble"]["per_pct"]["PCT1"]["4"]
+    assert scores["coverage"] == 1.0 and scores["n"] == 12
+    assert scores["crps_mm"] < 0.5 * (band[1] - band[0])
+    assert doc["overall"]["share_within_0.2mm"] == 1.0  # the median is the prediction

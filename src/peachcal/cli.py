@@ -537,6 +537,17 @@ def validate_cmd(run_dir, measured, out, as_json, plot):
                 if differs and duration in under.get(pct, {}):
                     click.echo(f"{pct} {duration} s under load (the paper's comparison): "
                                f"{text(under[pct][duration])}", err=True)
+        if "ensemble" in doc:
+            ens = doc["ensemble"]
+            click.echo(f"ensemble of {ens['replicates']} replicates, {ens['band']} band: mean "
+                       f"coverage {ens['coverage_mean']:.0%}", err=True)
+            for pct, per in ens["per_pct"].items():
+                for duration, e in per.items():
+                    extra = (f", CRPS {e['crps_mm']:.3f} mm" if "crps_mm" in e else
+                             f", measured ends: CRPS {e['min']['crps_mm']:.3f} / "
+                             f"{e['max']['crps_mm']:.3f} mm")
+                    click.echo(f"  {pct} {duration} s: coverage {e['coverage']:.0%}{extra}",
+                               err=True)
 
 
 @main.command("close-loop")

@@ -55,19 +55,26 @@ def _dem_inputs(params):
 
 
 def _per_fruit_scales(params, n, rng):
-    """Stiffness and damping factors per fruit, drawn from the creep population
-    (log-normal with its means, sds and k-b correlation)."""
+    """Stiffness, damping and flow-viscosity factors per fruit, drawn from the creep
+    population: log-normal with its means, sds and correlations of k, b and b_flow
+    (b_flow when the specimens' fits hold it; else the flow factor is 1)."""
     pop = params.creep.population if params.creep is not None else None
     if pop is None or pop.n_specimens < 3:
         raise InputError("per-fruit material needs a creep population of 3 or more "
                          "specimens (fit-creep with several files)", key="creep.population")
-    k, b = pop.parameters["k"], pop.parameters["b"]
-    rho = (pop.correlation.get("k") or {}).get("b") or 0.0
-    s_k = math.sqrt(math.log(1 + k.cv ** 2))
-    s_b = math.sqrt(math.log(1 + b.cv ** 2))
-    cov = np.array([[s_k**2, rho * s_k * s_b], [rho * s_k * s_b, s_b**2]])
-    z = rng.multivariate_normal([-s_k**2 / 2, -s_b**2 / 2], cov, size=n)
-    return np.exp(z[:, 0]), np.exp(z[:, 1])
+    names = [name for name in ("k", "b", "b_flow") if name in pop.parameters]
+    s = np.array([math.sqrt(math.log(1 + pop.parameters[name].cv ** 2)) for name in names])
+    corr = np.eye(len(names))
+    for i, a in enumerate(names):
+        for j, b in enumerate(names):
+            if i != j:
+                corr[i, j] = (pop.correlation.get(a) or {}).get(b) or 0.0
+    # the log-normal's correlation of the logs taken as the specimens' correlation (cv <
+    # 0.3: the two differ by under 2 %)
+    cov = corr * np.outer(s, s)
+    z = rng.multivariate_normal(-s**2 / 2, cov, size=n)
+    factors = {name: np.exp(z[:, i]) for i, name in enumerate(names)}
+    return factors["k"], factors["b"], factors.get("b_flow", np.ones(n))
 
 
 def build_box(config, params, seed=0, vibrating=True):
@@ -84,9 +91,9 @@ def build_box(config, params, seed=0, vibrating=True):
     else:
         diameters = np.full(n, d_mean)
     if config.material == "per-fruit":
-        fk, fb = _per_fruit_scales(params, n, rng)
+        fk, fb, fflow = _per_fruit_scales(params, n, rng)
     else:
-        fk, fb = np.ones(n), np.ones(n)
+        fk, fb, fflow = np.ones(n), np.ones(n), np.ones(n)
     layer = np.repeat(np.arange(1, nl + 1), nx * ny)
     position = np.tile(np.arange(1, nx * ny + 1), nl)
     row = (position - 1) // nx + 1
@@ -103,8 +110,10 @@ def build_box(config, params, seed=0, vibrating=True):
     positions = np.column_stack([(col - 0.5) * pitch, (row - 0.5) * pitch, z])
     wood = Material(kn=config.wall_kn, cn=config.wall_cn, mu=config.wall_mu,
                     density=config.wall_density)
-    fruits = [Material(density=density, **{**inputs, "kn": inputs["kn"] * fk[i],
-                                           "cn": inputs["cn"] * fb[i]}) for i in range(n)]
+    scaled = {"kn": fk, "cn": fb, "c_flow": fflow}
+    fruits = [Material(density=density, **{**inputs, **{
+        name: inputs[name] * factor[i] for name, factor in scaled.items() if name in inputs}})
+        for i in range(n)]
     motion = {}
     if vibrating and config.excitation == "sine" and config.amplitude > 0:
         motion = {"kind": "sine", "amplitude": (0.0, 0.0, config.amplitude),

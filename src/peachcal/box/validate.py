@@ -38,7 +38,11 @@ from peachcal.box.observable import observable, retardation_times
 from peachcal.errors import InputError
 from peachcal.paper import TOLERANCE_MM
 
-__all__ = ["per_fruit_metrics", "range_metrics", "read_run", "run_params", "validate"]
+__all__ = ["BAND_ALPHA", "ensemble_fruit_scores", "ensemble_range_scores", "is_ensemble",
+           "per_fruit_metrics", "range_metrics", "read_run", "run_params", "validate"]
+
+#: the ensemble's central band: 1 - BAND_ALPHA = 90 % (q05-q95)
+BAND_ALPHA = 0.1
 
 
 def read_run(run_dir):
@@ -64,9 +68,44 @@ def run_params(run_dir):
     return params if isinstance(params, dict) else {}
 
 
+def is_ensemble(run_dir):
+    """True for an ``ensemble`` folder (ensemble.json and its replicates)."""
+    return (Path(run_dir) / "ensemble.json").is_file()
+
+
+def _ensemble_params(run_dir):
+    """The params an ensemble was run with (its ensemble_inputs.json), or {}."""
+    path = Path(run_dir) / "ensemble_inputs.json"
+    try:
+        from peachcal.params import load_params
+
+        return load_params(json.loads(path.read_text())["params_file"])
+    except (OSError, ValueError, KeyError, InputError):
+        return {}
+
+
+def _observed_ensemble(run_dir, after_s):
+    """Every replicate's deformations as the measurement sees them, with ``replicate``."""
+    frames, taus = [], []
+    params = _ensemble_params(run_dir) if after_s else {}
+    for folder in sorted((Path(run_dir) / "replicates").glob("[0-9]*")):
+        if not (folder / "summary.json").is_file():
+            continue
+        frame = observable(folder, params, after_s)
+        frame.insert(0, "replicate", int(folder.name))
+        frames.append(frame)
+        if after_s:
+            taus.append(float(np.max(list(retardation_times(folder, params).values()))))
+    if not frames:
+        raise InputError("an ensemble folder without a completed replicate", file=run_dir)
+    return pd.concat(frames, ignore_index=True), (max(taus) if taus else None)
+
+
 def _observed(run_dir, after_s):
     """(deformations as the measurement sees them, slowest retardation time [s] or None)."""
     run_dir = Path(run_dir)
+    if is_ensemble(run_dir):
+        return _observed_ensemble(run_dir, after_s)
     if not after_s:
         return read_run(run_dir), None
     read_run(run_dir)  # the folder check, with its message
@@ -156,6 +195,98 @@ def range_metrics(sim, ranges):
     return metrics
 
 
+def _interval_score(obs, lower, upper, alpha=BAND_ALPHA):
+    import scoringrules
+
+    return float(np.mean(scoringrules.interval_score(np.asarray(obs, float),
+                                                     np.asarray(lower, float),
+                                                     np.asarray(upper, float), alpha)))
+
+
+def _crps(obs, ensemble):
+    """Mean CRPS [mm] of observations ``obs`` (n,) against ensembles (n, m)."""
+    import scoringrules
+
+    return float(np.mean(scoringrules.crps_ensemble(np.asarray(obs, float),
+                                                    np.asarray(ensemble, float))))
+
+
+def ensemble_range_scores(sim, ranges, alpha=BAND_ALPHA):
+    """An ensemble (``sim`` with ``replicate``) against measured ranges, per PCT and
+    duration: the 90 % band of fruit deformation over every fruit of every replicate and
+    the share of the measured range it covers (``coverage``); and the measured range's
+    ends against the replicates' simulated ranges: each replicate's smallest and
+    largest deformation form an ensemble of minima and of maxima, scored by the interval
+    score of their 90 % interval and by CRPS (scoringrules), in mm."""
+    out = {}
+    for _, r in ranges.iterrows():
+        s = sim[np.isclose(sim.snapshot_s, r.duration_s) & (sim.pct == r.pct)]
+        if s.empty:
+            continue
+        lo, hi = np.quantile(s.deformation_mm, [alpha / 2, 1 - alpha / 2])
+        per = s.groupby("replicate").deformation_mm
+        ends = {}
+        for name, measured, values in (("min", r.exp_min_mm, per.min().to_numpy()),
+                                       ("max", r.exp_max_mm, per.max().to_numpy())):
+            q_lo, q_hi = np.quantile(values, [alpha / 2, 1 - alpha / 2])
+            ends[name] = {"measured_mm": float(measured), "sim_q05_mm": float(q_lo),
+                          "sim_q95_mm": float(q_hi),
+                          "inside": bool(q_lo <= measured <= q_hi),
+                          "interval_score_mm": _interval_score([measured], [q_lo], [q_hi],
+                                                               alpha),
+                          "crps_mm": _crps([measured], values[None, :])}
+        out.setdefault(r.pct, {})[f"{r.duration_s:g}"] = {
+            "band_q05_mm": float(lo), "band_q95_mm": float(hi),
+            "coverage": _covered(lo, hi, r.exp_min_mm, r.exp_max_mm),
+            "replicates": int(per.ngroups), **ends}
+    return out
+
+
+def ensemble_fruit_scores(sim, exp, alpha=BAND_ALPHA):
+    """An ensemble against per-fruit measurements, per PCT and duration: each measured
+    fruit (position) against its replicates' deformations there: ``coverage`` (share
+    of measured values inside their 90 % band), mean ``interval_score_mm`` and mean
+    ``crps_mm`` (scoringrules)."""
+    exp = (exp.groupby(["duration_s", "pct", "layer", "position"], as_index=False)
+           .deformation_mm.mean())
+    sim = with_position(sim)
+    out = {}
+    for (duration, pct), e in exp.groupby(["duration_s", "pct"]):
+        s = sim[np.isclose(sim.snapshot_s, duration) & (sim.pct == pct)]
+        if s.empty:
+            continue
+        wide = s.pivot_table(index=["layer", "position"], columns="replicate",
+                             values="deformation_mm")
+        pairs = e.set_index(["layer", "position"]).join(wide, how="inner")
+        obs = pairs.deformation_mm.to_numpy()
+        members = pairs.drop(columns=["duration_s", "pct", "deformation_mm"]).to_numpy()
+        lo = np.quantile(members, alpha / 2, axis=1)
+        hi = np.quantile(members, 1 - alpha / 2, axis=1)
+        out.setdefault(pct, {})[f"{duration:g}"] = {
+            "n": int(obs.size), "replicates": int(members.shape[1]),
+            "coverage": float(np.mean((obs >= lo) & (obs <= hi))),
+            "interval_score_mm": _interval_score(obs, lo, hi, alpha),
+            "crps_mm": _crps(obs, members)}
+    return out
+
+
+def _ensemble_scores(kind, sim, measured):
+    scores = (ensemble_fruit_scores(sim, measured) if kind == "per-fruit"
+              else ensemble_range_scores(sim, measured))
+    entries = [e for per in scores.values() for e in per.values()]
+    return {"band": f"{1 - BAND_ALPHA:.0%} (q05-q95)", "per_pct": scores,
+            "coverage_mean": float(np.mean([e["coverage"] for e in entries]))
+            if entries else None}
+
+
+def _ensemble_median(sim):
+    """One value per fruit and snapshot: the median over the replicates (the ensemble's
+    central prediction, for the paper's per-fruit metrics)."""
+    keys = ["snapshot_s", "fruit_id", "layer", "row", "col", "pct"]
+    columns = [c for c in ("deformation_mm", "permanent_mm", "under_load_mm") if c in sim]
+    return sim.groupby(keys, as_index=False)[columns].median()
+
+
 def validate(run_dir, measured_path):
     """The validate document: kind, the observable, metrics per PCT and duration (like
     for like: what the measurement sees), ``under_load_metrics`` when the measurement
@@ -163,6 +294,9 @@ def validate(run_dir, measured_path):
     kind, measured = read_measured(measured_path)
     after_s = float(measured.attrs.get("metadata", {}).get("measured_after_s", 0.0) or 0.0)
     sim, tau = _observed(run_dir, after_s)
+    ensemble = sim if "replicate" in sim.columns else None
+    if ensemble is not None and kind == "per-fruit":
+        sim = _ensemble_median(ensemble)
     metrics = _metrics(kind, sim, measured)
     durations = sorted({float(d) for d in measured.duration_s})
     snapshots = sorted({float(t) for t in sim.snapshot_s})
@@ -187,4 +321,10 @@ def validate(run_dir, measured_path):
         doc["overall"] = _overall(metrics)
         if after_s:
             doc["under_load_overall"] = _overall(doc["under_load_metrics"])
+    if ensemble is not None:
+        doc["ensemble"] = {"replicates": int(ensemble.replicate.nunique()),
+                           **_ensemble_scores(kind, ensemble, measured)}
+        if after_s:
+            doc["ensemble"]["under_load"] = _ensemble_scores(
+                kind, ensemble.assign(deformation_mm=ensemble.under_load_mm), measured)
     return doc, measured
