@@ -179,3 +179,45 @@ def test_validate_scores_an_ensemble_against_ranges_and_per_fruit_values(tmp_pat
     assert scores["coverage"] == 1.0 and scores["n"] == 12
     assert scores["crps_mm"] < 0.5 * (band[1] - band[0])
     assert doc["overall"]["share_within_0.2mm"] == 1.0  # the median is the prediction
+
+
+def _tiny(config):
+    """One column of two fruits, 2 s of vibration: a box run of a fraction of a second."""
+    config.settle, config.snapshots, config.checkpoint_every = 5.0, [2.0], 2.0
+    config.columns, config.rows = 1, 1
+    return config
+
+
+def test_sobol_indices_are_sensible(tmp_path, params, config, client):
+    """First order <= total within the confidence intervals; in a single column the
+    friction does nothing; the inputs' ranges are +-20 % of their values."""
+    from peachcal.box.sensitivity import run_sensitivity
+
+    doc = run_sensitivity(params, _tiny(config), tmp_path / "s", samples=32, client=client)
+    names = list(doc["inputs"])
+    assert doc["runs"] == 32 * (len(names) + 2)
+    assert doc["inputs"]["kn"]["high"] == pytest.approx(1.2 * params["dem"]["kn"]["value"])
+    assert "c_flow" not in names  # a KV contact: no flow viscosity to vary
+    for per in doc["indices"].values():
+        for v in per.values():
+            # (0.01: the first-order estimator's scatter around a nil effect)
+            assert v["S1"] <= v["ST"] + v["S1_conf"] + v["ST_conf"] + 0.01
+            assert v["ST_conf"] >= 0
+        assert abs(per["mu"]["ST"]) < 0.02
+        assert sum(v["S1"] for v in per.values()) <= 1.0 + sum(v["S1_conf"]
+                                                                for v in per.values())
+        # the deformation depends on the inputs: one of them explains most of it
+        assert max(v["ST"] for v in per.values()) > 0.3
+    assert (tmp_path / "s" / "sensitivity.json").is_file()
+
+
+def test_sensitivity_bad_input(tmp_path, params):
+    path = tmp_path / "params.yaml"
+    path.write_text(dump_yaml(params))
+    for args, fragment in ((["--samples", "6"], "power of 2"),
+                           (["--range", "colour=0.1"], "unknown sensitivity input"),
+                           (["--range", "kn=2"], "between 0 and 1")):
+        result = _cli("sensitivity", path, "--out", tmp_path / "s", *args)
+        assert result.returncode == 2, result.stderr
+        assert fragment in result.stderr and "Traceback" not in result.stderr
+        assert not (tmp_path / "s").exists()

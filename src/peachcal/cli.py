@@ -499,6 +499,95 @@ def ensemble_cmd(params_file, replicates, out_dir, vary, scene_file, snapshots, 
         raise SystemExit(1)
 
 
+@main.command("sensitivity")
+@click.argument("params_file", metavar="PARAMS", type=click.Path(path_type=Path))
+@click.option("--samples", type=int, default=16, show_default=True,
+              help="Sobol samples N (a power of 2): N (D + 2) box runs for D inputs.")
+@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path),
+              help="Folder to write sensitivity.json and sensitivity.png into.")
+@click.option("--range", "ranges", multiple=True, metavar="INPUT=S",
+              help="Half-width of an input's range relative to its value (default 0.2), "
+                   "e.g. --range kn=0.1; inputs: kn, cn, c_flow, density, diameter, mu, "
+                   "amplitude, frequency.")
+@click.option("--scene", "scene_file", type=click.Path(path_type=Path),
+              help="Scene YAML (default: the shipped data/scenes/pinto2018.yaml).")
+@click.option("--snapshots", help="Snapshot times [s]; the last is the output's.")
+@click.option("--settle", type=float, help="Settling time before the vibration [s].")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the sampling.")
+@click.option("--workers", type=int, help="Local worker processes (default: all cores).")
+@click.option("--scheduler", help="Address of an existing Dask scheduler.")
+@click.option("--dt", type=float, default=None, help="DEM step [s] (default: automatic).")
+@click.option("--json", "as_json", is_flag=True, help="Print sensitivity.json on stdout.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+@_guarded
+def sensitivity_cmd(params_file, samples, out_dir, ranges, scene_file, snapshots, settle, seed,
+                    workers, scheduler, dt, as_json, quiet):
+    """Global (Sobol) sensitivity of each PCT's deformation to the contact and scene
+    inputs."""
+    import os
+
+    from peachcal.box.scene import load_scene
+    from peachcal.box.sensitivity import run_sensitivity
+    from peachcal.files import default_scene, emit
+    from peachcal.params import load_params
+    from peachcal.report.files import sensitivity_figures
+
+    parsed = {}
+    for item in ranges:
+        name, _, value = item.partition("=")
+        try:
+            parsed[name.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"--range {item!r}: expected INPUT=S, e.g. kn=0.1",
+                             key="--range") from None
+    if workers is not None and workers < 1:
+        raise InputError(f"--workers must be 1 or more, got {workers}", key="--workers")
+    if dt is not None and not dt > 0:
+        raise InputError(f"--dt must be positive, got {dt!r}", key="--dt")
+    params = load_params(params_file)
+    config = load_scene(scene_file or default_scene())
+    if snapshots:
+        config.snapshots = _seconds_list(snapshots)
+    if settle is not None:
+        if settle < 0:
+            raise InputError(f"--settle must be >= 0, got {settle!r}", key="--settle")
+        config.settle = settle
+    workers = workers or (None if scheduler else os.cpu_count() or 1)
+    out_dir = Path(out_dir)
+    created = not out_dir.exists()
+    bar = None
+    if not (quiet or as_json) and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(unit="run", file=sys.stderr, dynamic_ncols=True)
+
+    def progress(done, total):
+        if bar is not None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+    try:
+        doc = run_sensitivity(params, config, out_dir, samples=samples, seed=seed,
+                              ranges=parsed, workers=workers, scheduler=scheduler, dt=dt,
+                              progress=progress, render=sensitivity_figures)
+    except PeachcalError:
+        if created:
+            shutil.rmtree(out_dir, ignore_errors=True)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    emit(doc, as_json=as_json, stream=sys.stdout)
+    if not as_json:
+        for pct, per in doc["indices"].items():
+            ranked = sorted(per.items(), key=lambda kv: -kv[1]["ST"])[:3]
+            click.echo(f"{pct}: " + ", ".join(
+                f"{name} ST {v['ST']:.2f} ± {v['ST_conf']:.2f} (S1 {v['S1']:.2f})"
+                for name, v in ranked), err=True)
+        click.echo(f"sensitivity: {doc['runs']} box runs in {doc['wall_time_s']:.1f} s wall; "
+                   f"wrote {out_dir}", err=True)
+
+
 @main.command("validate")
 @click.argument("run_dir", metavar="RUN", type=click.Path(path_type=Path))
 @click.option("--measured", required=True, type=click.Path(path_type=Path),

@@ -48,7 +48,7 @@ from peachcal.files import write_atomic
 from peachcal.params import as_params, validate_params
 
 __all__ = ["QUANTILES", "VARY", "ensemble_quantiles", "replicate_inputs", "replicate_seeds",
-           "run_ensemble", "run_replicate"]
+           "run_ensemble", "run_on_dask", "run_replicate"]
 
 #: what a replicate may draw
 VARY = ("population", "diameters", "uncertainty")
@@ -142,6 +142,44 @@ def _client(workers, scheduler):
     return Client(cluster), cluster
 
 
+def run_on_dask(jobs, store, *, client=None, workers=None, scheduler=None, name="job",
+                progress=None, done=0, total=None):
+    """Run ``jobs`` ({index: (function, args)}) on Dask, each ``pure=False`` (never
+    merged) with one retry; ``store(index, result)`` is called as each arrives. Returns
+    the jobs that failed twice, ``[{replicate, error}]`` in index order.
+
+    ``client``: used as it is; else one is made from ``scheduler`` or a LocalCluster of
+    ``workers`` processes, one thread each, and closed at the end."""
+    from dask.distributed import as_completed
+
+    failed = []
+    if not jobs:
+        return failed
+    own = None
+    if client is None:
+        client, own = _client(workers, scheduler)
+    try:
+        futures = {client.submit(fn, *args, key=f"peachcal-{name}-{i:05d}", pure=False,
+                                 retries=1): i for i, (fn, args) in jobs.items()}
+        finished = done
+        for future in as_completed(futures):
+            index = futures[future]
+            if future.status == "error":
+                error = future.exception()
+                failed.append({"replicate": index, "error": f"{type(error).__name__}: {error}"})
+            else:
+                store(index, future.result())
+            future.release()
+            finished += 1
+            if progress is not None:
+                progress(finished, total if total is not None else len(jobs))
+    finally:
+        if own is not None:
+            client.close()
+            own.close()
+    return sorted(failed, key=lambda f: f["replicate"])
+
+
 def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("population",),
                  workers=None, scheduler=None, client=None, resume=False, dt=None,
                  progress=None, render=None):
@@ -153,8 +191,6 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
     {file name: bytes} of figures (report.files.ensemble_figures gives the standard
     one).
     """
-    from dask.distributed import as_completed
-
     params = validate_params(params, "params")
     as_params(params)
     if replicates < 1:
@@ -175,33 +211,12 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
             if resume and (_replicate_dir(out_dir, i) / "summary.json").is_file()}
     todo = [i for i in range(replicates) if i not in done]
     start = wallclock.perf_counter()
-    failed = []
-    own = None
     if todo:
         out_dir.mkdir(parents=True, exist_ok=True)
-        if client is None:
-            client, own = _client(workers, scheduler)
-        try:
-            futures = [client.submit(run_replicate, params, config, vary, i, sequences[i],
-                                     dt, key=f"peachcal-replicate-{i:04d}-{seed}",
-                                     pure=False, retries=1) for i in todo]
-            finished = len(done)
-            for future in as_completed(futures):
-                if future.status == "error":
-                    index = int(future.key.split("-")[2])
-                    failed.append({"replicate": index,
-                                   "error": f"{type(future.exception()).__name__}: "
-                                            f"{future.exception()}"})
-                else:
-                    _store(out_dir, future.result())
-                future.release()
-                finished += 1
-                if progress is not None:
-                    progress(finished, replicates)
-        finally:
-            if own is not None:
-                client.close()
-                own.close()
+    jobs = {i: (run_replicate, (params, config, vary, i, sequences[i], dt)) for i in todo}
+    failed = run_on_dask(jobs, lambda i, result: _store(out_dir, result), client=client,
+                         workers=workers, scheduler=scheduler, name=f"replicate-{seed}",
+                         progress=progress, done=len(done), total=replicates)
     frames = []
     for i in range(replicates):
         path = _replicate_dir(out_dir, i) / "deformations.csv"
@@ -215,7 +230,7 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
            "workers": workers if scheduler is None else None, "scheduler": scheduler,
            "wall_time_s": wallclock.perf_counter() - start,
            "scene": config.name, "quantiles": ensemble_quantiles(frame) if len(frame) else {},
-           "failed": sorted(failed, key=lambda f: f["replicate"])}
+           "failed": failed}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(out_dir / "deformations.csv", frame.to_csv(index=False, float_format="%.6g"))
     write_atomic(out_dir / "ensemble.json", json.dumps(doc, indent=2, allow_nan=False) + "\n")

@@ -9,7 +9,7 @@ from peachcal.report.labels import MODEL_LABELS
 
 __all__ = ["box_map_figure", "box_ranges_figure", "calibration_figure", "close_loop_figure",
            "creep_figure", "ensemble_bands_figure", "figure_bytes", "friction_figure",
-           "validation_figure"]
+           "sensitivity_figure", "validation_figure"]
 
 
 def _figure(**kwargs):
@@ -198,6 +198,32 @@ def ensemble_bands_figure(doc, paper_ranges=None):
     axes[0].legend(fontsize=7)
     fig.suptitle(f"{doc['completed']} replicates, varying {', '.join(doc['vary']) or 'nothing'}",
                  fontsize=9)
+    return fig
+
+
+def sensitivity_figure(doc):
+    """Sobol indices per contact point: first order S1 and total ST of each input, with
+    their 95 % bootstrap confidence intervals."""
+    import numpy as np
+
+    fig = _figure(figsize=(10, 3.6))
+    axes = fig.subplots(1, 3, sharey=True)
+    names = list(doc["inputs"])
+    x = np.arange(len(names))
+    for ax, (pct, per) in zip(axes, doc["indices"].items(), strict=False):
+        s1 = [per[n]["S1"] for n in names]
+        st = [per[n]["ST"] for n in names]
+        ax.bar(x - 0.2, s1, 0.4, yerr=[per[n]["S1_conf"] for n in names], capsize=2,
+               label="S1 (first order)")
+        ax.bar(x + 0.2, st, 0.4, yerr=[per[n]["ST_conf"] for n in names], capsize=2,
+               label="ST (total)")
+        ax.set_xticks(x, names, rotation=45, ha="right", fontsize=8)
+        ax.set_title(pct)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].set_ylabel("Sobol index")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{doc['runs']} box runs ({doc['samples']} Sobol samples); output: "
+                 f"{doc['output']}", fontsize=8)
     return fig
 
 

@@ -8,7 +8,8 @@ from peachcal.files import shipped_data_dir
 from peachcal.report import figures
 from peachcal.report.close_loop import close_loop_markdown
 
-__all__ = ["box_run_figures", "close_loop_files", "ensemble_figures", "paper_ranges"]
+__all__ = ["box_run_figures", "close_loop_files", "ensemble_figures", "paper_ranges",
+           "sensitivity_figures"]
 
 
 def paper_ranges():
@@ -34,6 +35,12 @@ def ensemble_figures(frame, doc):
     measured ranges."""
     return {"ensemble_bands.png": figures.figure_bytes(
         figures.ensemble_bands_figure(doc, paper_ranges()), "x.png")}
+
+
+def sensitivity_figures(doc):
+    """The sensitivity folder's figure: the Sobol indices per PCT."""
+    return {"sensitivity.png": figures.figure_bytes(figures.sensitivity_figure(doc),
+                                                    "x.png")}
 
 
 def close_loop_files(doc):

@@ -1,0 +1,169 @@
+"""``sensitivity``: global (Sobol) indices of each contact point's deformation to the
+contact and scene inputs, run through the ensemble's Dask machinery.
+
+The inputs (:data:`INPUTS`) and their ranges: each varies uniformly over
+[1 - s, 1 + s] times its value in the params and the scene (``s`` =
+:data:`RELATIVE_RANGE` unless ``ranges`` says otherwise): the contact stiffness kn and
+damping cn, the flow viscosity c_flow (only when the params have a flow dashpot), the
+fruit density, the mean diameter, the fruit friction coefficient mu, the excitation's
+amplitude and frequency. A relative range treats every input alike; a lab that knows
+an input better narrows its range (``ranges``).
+
+Sampling and indices are SALib's: Saltelli's extension of Sobol' sequences
+(``SALib.sample.sobol.sample``, first and total order: N (D + 2) box runs for D
+inputs) and ``SALib.analyze.sobol.analyze`` with bootstrap confidence intervals (95 %).
+The output of a run is the mean deformation over the fruits of each PCT at the last
+snapshot [mm]. Each run is a pure function of its input values (the scene itself is
+not random: one material, fixed diameters), so the indices are those of the inputs
+alone.
+"""
+
+import json
+import time as wallclock
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from peachcal import __version__
+from peachcal.box.build import PCTS
+from peachcal.box.ensemble import run_on_dask
+from peachcal.box.run import run_box
+from peachcal.errors import InputError
+from peachcal.files import write_atomic
+from peachcal.params import as_params, validate_params
+
+__all__ = ["INPUTS", "RELATIVE_RANGE", "run_sample", "run_sensitivity", "sensitivity_problem"]
+
+#: input -> (where it lives, meaning)
+INPUTS = {"kn": ("dem", "contact stiffness [N/m]"),
+          "cn": ("dem", "contact damping [N s/m]"),
+          "c_flow": ("dem", "flow viscosity of the contact [N s/m]"),
+          "density": ("dem", "fruit density [kg/m^3]"),
+          "diameter": ("scene", "mean fruit diameter [m]"),
+          "mu": ("dem", "fruit friction coefficient"),
+          "amplitude": ("scene", "excitation amplitude [m]"),
+          "frequency": ("scene", "excitation frequency [Hz]")}
+#: half-width of each input's range, relative to its value
+RELATIVE_RANGE = 0.2
+
+
+def _nominal(params, config):
+    p = as_params(params)
+    dem = p.dem
+    if dem is None:
+        raise InputError("no dem section: run calibrate-dem first", key="dem")
+    values = {"kn": dem.value("kn"), "cn": dem.value("cn"), "c_flow": dem.value("c_flow"),
+              "density": p.density, "diameter": config.diameter_mean, "mu": dem.value("mu"),
+              "amplitude": config.amplitude, "frequency": config.frequency}
+    return values
+
+
+def sensitivity_problem(params, config, ranges=None):
+    """SALib's problem: the inputs with a nonzero value, each over [1 - s, 1 + s] times
+    its value (``ranges``: {input: s} to change s)."""
+    ranges = dict(ranges or {})
+    unknown = [name for name in ranges if name not in INPUTS]
+    if unknown:
+        raise InputError(f"unknown sensitivity input {unknown[0]!r}: choose from "
+                         f"{', '.join(INPUTS)}", key="ranges")
+    nominal = _nominal(params, config)
+    names = [n for n in INPUTS if nominal[n] is not None and nominal[n] > 0]
+    bounds = []
+    for name in names:
+        s = ranges.get(name, RELATIVE_RANGE)
+        if not 0 < s < 1:
+            raise InputError(f"the range of {name} must be between 0 and 1 (relative), got "
+                             f"{s}", key=name)
+        bounds.append([nominal[name] * (1 - s), nominal[name] * (1 + s)])
+    return {"num_vars": len(names), "names": names, "bounds": bounds}, nominal
+
+
+def _with_inputs(params, config, values):
+    """(params document, scene config) with the inputs set to ``values``."""
+    doc = json.loads(json.dumps(params))
+    dem = doc["dem"]
+    for name in ("kn", "cn", "c_flow", "mu"):
+        if name in values:
+            dem[name]["value"] = float(values[name])
+    if "density" in values:
+        unit = {"value": float(values["density"]), "stderr": None, "unit": "kg/m^3"}
+        dem["density"] = {**(dem.get("density") or unit), "value": float(values["density"])}
+    changes = {}
+    if "diameter" in values:
+        changes["diameter_mean"] = float(values["diameter"])
+    if "amplitude" in values:
+        changes["amplitude"] = float(values["amplitude"])
+    if "frequency" in values:
+        changes["frequency"] = float(values["frequency"])
+    return doc, replace(config, diameters="fixed", material="single", **changes)
+
+
+def run_sample(params, config, values, dt=None):
+    """One box run at the input ``values``: {PCT: mean deformation [mm] at the last
+    snapshot}."""
+    import shutil
+    import tempfile
+
+    import pandas as pd
+
+    doc, scene = _with_inputs(params, config, values)
+    folder = Path(tempfile.mkdtemp(prefix="peachcal-sample-"))
+    try:
+        run_box(doc, scene, folder, seed=0, dt=dt)
+        frame = pd.read_csv(folder / "deformations.csv")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    last = frame[frame.snapshot_s == frame.snapshot_s.max()]
+    return {pct: float(last[last.pct == pct].deformation_mm.mean()) for pct in PCTS}
+
+
+def run_sensitivity(params, config, out_dir, *, samples, seed=0, ranges=None, workers=None,
+                    scheduler=None, client=None, dt=None, progress=None, render=None):
+    """Sample, run, analyse; write and return sensitivity.json (docs/formats.md)."""
+    from SALib.analyze import sobol as analyze
+    from SALib.sample import sobol as sample
+
+    params = validate_params(params, "params")
+    if samples < 2 or samples & (samples - 1):
+        raise InputError(f"--samples must be a power of 2 (Sobol' sequence), 2 or more, got "
+                         f"{samples}", key="samples")
+    problem, nominal = sensitivity_problem(params, config, ranges)
+    x = sample.sample(problem, samples, calc_second_order=False, seed=seed)
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError("names a file, expected a folder", file=out_dir)
+    start = wallclock.perf_counter()
+    outputs = {}
+    jobs = {i: (run_sample, (params, config, dict(zip(problem["names"], row, strict=True)),
+                             dt)) for i, row in enumerate(x)}
+    failed = run_on_dask(jobs, outputs.__setitem__, client=client, workers=workers,
+                         scheduler=scheduler, name=f"sample-{seed}", progress=progress)
+    if failed:
+        raise InputError(f"{len(failed)} of {len(jobs)} box runs failed (first: run "
+                         f"{failed[0]['replicate']}, {failed[0]['error']}); the indices need "
+                         "every run")
+    indices = {}
+    for pct in PCTS:
+        y = np.array([outputs[i][pct] for i in range(len(x))])
+        result = analyze.analyze(problem, y, calc_second_order=False, seed=seed)
+        indices[pct] = {name: {key: float(result[key][j]) for key in
+                               ("S1", "S1_conf", "ST", "ST_conf")}
+                        for j, name in enumerate(problem["names"])}
+    doc = {"peachcal_version": __version__, "samples": samples, "runs": len(x),
+           "seed": seed, "workers": workers if scheduler is None else None,
+           "scheduler": scheduler, "wall_time_s": wallclock.perf_counter() - start,
+           "output": "mean fruit deformation per PCT at the last snapshot [mm]",
+           "snapshot_s": float(max(config.snapshots)),
+           "inputs": {name: {"nominal": float(nominal[name]), "low": float(lo),
+                             "high": float(hi), "meaning": INPUTS[name][1]}
+                      for name, (lo, hi) in zip(problem["names"], problem["bounds"],
+                                                strict=True)},
+           "indices": indices}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_atomic(out_dir / "sensitivity.json", json.dumps(doc, indent=2, allow_nan=False)
+                 + "\n")
+    if render is not None:
+        for name, data in render(doc).items():
+            write_atomic(out_dir / name, data)
+    return doc
