@@ -106,8 +106,8 @@ def test_demo_writes_its_folder(tmp_path):
     summary = json.loads(r.stdout)
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
     assert names == ["box_run", "close_loop", "creep_fit.png", "dem_calibration.png",
-                     "friction_fit.png", "params.yaml", "report.md", "validation.png",
-                     "validation.yaml"]
+                     "ensemble", "friction_fit.png", "params.yaml", "report.md",
+                     "validation.png", "validation.yaml"]
     loop = summary["close_loop"]
     assert loop["effects"] == ["viscous-flow"]
     assert loop["after"]["calibration"]["mean_abs_error_mm"] < \
@@ -117,3 +117,10 @@ def test_demo_writes_its_folder(tmp_path):
     report = (tmp_path / "demo" / "report.md").read_text()
     assert "synthetic" in report and "| S01 |" in report
     assert "## Close the loop" in report and "close_loop/close_loop.png" in report
+    # the ensemble: bands with a width, computed from the creep population
+    assert summary["ensemble"]["replicates"] == 4
+    assert "## Variability: an ensemble of boxes" in report
+    assert (tmp_path / "demo" / "ensemble" / "ensemble_bands.png").is_file()
+    bands = json.loads((tmp_path / "demo" / "ensemble" / "ensemble.json").read_text())
+    final = bands["quantiles"]["PCT1"]["7200"]
+    assert final["q95"] - final["q05"] > 0.05

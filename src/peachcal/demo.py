@@ -6,12 +6,16 @@ diagnosed, the shear-box friction fit, the DEM creep test calibrated against the
 population fit, one params.yaml, the 7200 s box run with snapshots and its
 validation against the paper's ranges, and the close-loop on the paper's
 measurement (close_loop/: the residual traced to viscous flow, the flow added,
-calibrated on 60 and 90 min and checked on 120 min).
+calibrated on 60 and 90 min and checked on 120 min), and a small ensemble of the box
+(ensemble/: per-fruit materials and diameters drawn per replicate, the bands beside
+the paper's ranges).
 """
 
+import os
 from pathlib import Path
 
 from peachcal.box.close_loop import close_loop
+from peachcal.box.ensemble import run_ensemble
 from peachcal.box.run import run_box
 from peachcal.box.scene import load_scene
 from peachcal.box.validate import validate
@@ -24,10 +28,13 @@ from peachcal.lab.fit import fit_creep, fit_friction
 from peachcal.lab.load import read_creep_csv, read_friction_csv
 from peachcal.params import merge_params
 from peachcal.report import figures
-from peachcal.report.demo import box_section, close_loop_section, lab_section
-from peachcal.report.files import box_run_figures, close_loop_files
+from peachcal.report.demo import box_section, close_loop_section, ensemble_section, lab_section
+from peachcal.report.files import box_run_figures, close_loop_files, ensemble_figures
 
-__all__ = ["LabPipeline", "run_demo"]
+__all__ = ["ENSEMBLE_REPLICATES", "LabPipeline", "run_demo"]
+
+#: replicates of the demo's ensemble: enough for bands, few enough for ~5 min on 2 cores
+ENSEMBLE_REPLICATES = 4
 
 
 class LabPipeline:
@@ -90,6 +97,12 @@ def run_demo(out_dir, data_dir=None):
                       out_dir / "close_loop", seed=2018, before_run=out_dir / "box_run",
                       render=close_loop_files, render_run=box_run_figures)
     files["report.md"] += close_loop_section(loop)
+    # variability: a small ensemble of the box, its bands against the paper's ranges
+    ensemble = run_ensemble(params, config, out_dir / "ensemble", replicates=ENSEMBLE_REPLICATES,
+                            seed=2018, vary=("population", "diameters"),
+                            workers=os.cpu_count() or 1, render=ensemble_figures)
+    ens_validation, _ = validate(out_dir / "ensemble", data / "box" / "pinto2018_ranges.csv")
+    files["report.md"] += ensemble_section(ensemble, ens_validation)
     # a fresh document each run: the demo never merges into an older one
     files = {"params.yaml": dump_yaml(merge_params(None, params)), **files}
     for name, payload in files.items():
@@ -108,4 +121,8 @@ def run_demo(out_dir, data_dir=None):
                            "before": {k: loop["before"][k] for k in ("calibration", "held_out")},
                            "after": None if loop["after"] is None else
                            {k: loop["after"][k] for k in ("calibration", "held_out")},
-                           "wall_time_s": loop["wall_time_s"]}}
+                           "wall_time_s": loop["wall_time_s"]},
+            "ensemble": {"replicates": ensemble["completed"],
+                         "wall_time_s": ensemble["wall_time_s"],
+                         "coverage_under_load": ens_validation["ensemble"].get(
+                             "under_load", ens_validation["ensemble"])["coverage_mean"]}}

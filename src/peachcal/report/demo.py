@@ -13,7 +13,7 @@ from peachcal.paper import MU_PEACH, B, K
 from peachcal.report.close_loop import close_loop_markdown
 from peachcal.report.diagnosis import findings, population_findings
 
-__all__ = ["box_section", "close_loop_section", "growth", "lab_section"]
+__all__ = ["box_section", "close_loop_section", "ensemble_section", "growth", "lab_section"]
 
 #: a change over the durations below this [mm] is no growth (the close-loop trace's
 #: relevance threshold)
@@ -350,3 +350,37 @@ def lab_section(creep_doc, friction_doc, calibration, dem, data_dir):
         lines += ["## Warnings", ""] + [f"- {w}" for w in notes] + [""]
     lines += ["All parameters, statistics and provenance are in `params.yaml`.", ""]
     return "\n".join(lines)
+
+
+def ensemble_section(doc, validation, *, folder="ensemble"):
+    """The ensemble section of report.md: the bands beside the paper's measured ranges,
+    from ensemble.json (``doc``) and the validate document of the ensemble folder."""
+    scores = validation["ensemble"]
+    under = scores.get("under_load", scores)
+    after_s = validation.get("measured_after_s") or 0.0
+    lines = [
+        "## Variability: an ensemble of boxes",
+        "",
+        f"{doc['completed']} replicates of the box (folder `{folder}/`), each drawing "
+        f"{_and(list(doc['vary']))} (seeded by one SeedSequence, root seed {doc['seed']}), "
+        f"on a local Dask cluster of {doc['workers']} worker processes in "
+        f"{doc['wall_time_s']:.0f} s wall. The 90 % band of fruit deformation under load, "
+        "over every fruit of every replicate, beside the paper's measured range:",
+        "",
+        "| PCT | duration [s] | 90 % band [mm] | measured [mm] | share of the measured "
+        "range inside the band | CRPS of its ends [mm] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for pct, per in under["per_pct"].items():
+        for duration, e in per.items():
+            lines.append(f"| {pct} | {duration} | {e['band_q05_mm']:.2f}–{e['band_q95_mm']:.2f} "
+                         f"| {e['min']['measured_mm']:.2f}–{e['max']['measured_mm']:.2f} | "
+                         f"{e['coverage']:.0%} | {e['min']['crps_mm']:.3f} / "
+                         f"{e['max']['crps_mm']:.3f} |")
+    text = (f"Under load the band covers {under['coverage_mean']:.0%} of the measured ranges "
+            "on average, where one material for all fruits gives a band of zero width.")
+    if after_s:
+        text += (f" Like for like ({_when(after_s)}) the coverage is "
+                 f"{scores['coverage_mean']:.0%}: what a Kelvin–Voigt contact leaves then.")
+    lines += ["", text, "", f"![ensemble bands]({folder}/ensemble_bands.png)", ""]
+    return "\n".join(lines) + "\n"
