@@ -112,7 +112,8 @@ def summarise(cells):
     recall, precision = {}, {}
     for effect in EFFECTS:
         hits = [c for c in cells if effect in c["effects"]]
-        recall[effect] = float(np.mean([c["named_or_indistinguishable"] for c in hits]))
+        recall[effect] = (float(np.mean([c["named_or_indistinguishable"] for c in hits]))
+                          if hits else None)
         named = sum(c["named_counts"].get(effect, 0) for c in cells)
         right = sum(c["named_counts"].get(effect, 0) for c in hits)
         precision[effect] = right / named if named else None
@@ -127,21 +128,29 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replicates", type=int, default=50)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--clean-replicates", type=int, default=None,
+                        help="replicates of the clean KV cells, for the false-alarm rate "
+                             "(default: --replicates; clean curves diagnose in ~0.02 s)")
+    parser.add_argument("--only-clean", action="store_true",
+                        help="run the clean KV cells only (the false-alarm rates)")
     parser.add_argument("--protocols", nargs="+", choices=PROTOCOLS, default=PROTOCOLS)
     parser.add_argument("--json", type=Path, help="also write the cells and the summary")
     args = parser.parse_args()
     cells_wanted = [(effects, protocol, phi) for protocol in args.protocols
-                    for phi in (0.0, PHI) for effects in diagnosis_truths(protocol)]
-    jobs = [(*c, seed) for c in cells_wanted for seed in range(args.replicates)]
+                    for phi in (0.0, PHI) for effects in diagnosis_truths(protocol)
+                    if not (args.only_clean and effects)]
+    clean_n = args.clean_replicates or args.replicates
+    counts = [clean_n if not c[0] else args.replicates for c in cells_wanted]
+    jobs = [(*c, seed) for c, n in zip(cells_wanted, counts, strict=True) for seed in range(n)]
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
         outcomes = list(tqdm(pool.map(run_replicate, jobs, chunksize=4), total=len(jobs),
                              desc="diagnoses", file=sys.stderr))
     wall = time.perf_counter() - start
-    cells = [cell(*c, outcomes[i * args.replicates:(i + 1) * args.replicates])
-             for i, c in enumerate(cells_wanted)]
-    print(f"{len(cells)} cells x {args.replicates} replicates, {args.workers} workers, "
-          f"{wall:.0f} s wall")
+    bounds = np.cumsum([0, *counts])
+    cells = [cell(*c, outcomes[bounds[i]:bounds[i + 1]]) for i, c in enumerate(cells_wanted)]
+    print(f"{len(cells)} cells x {args.replicates} replicates ({clean_n} for clean KV), "
+          f"{args.workers} workers, {wall:.0f} s wall")
     for protocol in args.protocols:
         print(f"\n## {protocol}\n")
         print("| truth | white: named / named or indistinguishable / other | "
@@ -157,7 +166,8 @@ def main():
     print("\n| effect | recall | precision |\n|---|---|---|")
     for effect in EFFECTS:
         prec = summary["precision"][effect]
-        print(f"| {effect} | {summary['recall'][effect]:.2f} | "
+        rec = summary["recall"][effect]
+        print(f"| {effect} | {'–' if rec is None else f'{rec:.2f}'} | "
               f"{'–' if prec is None else f'{prec:.2f}'} |")
     print("\nfalse alarms on clean KV curves (target <= 0.01): "
           + ", ".join(f"{k} {v:.3f}" for k, v in summary["false_alarm"].items()))

@@ -16,8 +16,11 @@ OU tau 0.448 s, log         0.94        (0.94; b: 0.83)  0.00 (old LB: 1.00)    
 (p < 0.01): the old verdict. Power is the KV fit of a Burgers curve (flow 20 % of F/k
 over 300 s). On log-spaced times most samples lie late, where dt >> tau, so the white
 covariance of k is nearly right there; that of b (the rise, where samples are close) is
-not (0.83 against 0.91 with GLS). On white noise the verdict is the old test's, replicate
-by replicate (4 % at these seeds, its nominal size being about 2 %).
+not (0.83 against 0.91 with GLS). On white noise the verdict is that of the raw runs and
+Ljung–Box tests, replicate by replicate. The "structured, clean" column was measured
+with each test at 0.01; the tests are now Bonferroni (each at 0.01 / the number of
+tests), which halves those shares (benchmarks/bench_diagnosis.py measures the false
+alarms at 1000 replicates per protocol).
 """
 
 import functools
@@ -146,11 +149,12 @@ def test_missing_flow_is_structure_under_correlated_noise(grid):
 @pytest.mark.slow
 @pytest.mark.parametrize("grid", ["even", "log"])
 def test_white_noise_rates_stay(grid):
-    """White noise: structured 4 % (10 Hz) and 3 % (log) of clean curves, the old
-    test's verdicts exactly; power 1.00; coverage of k 0.95 / 0.94, no GLS."""
+    """White noise: the raw tests' verdicts exactly (Bonferroni); power 1.00; coverage
+    of k 0.95 / 0.94, no GLS."""
     rows = _clean_fits(grid, False)
-    old = np.minimum(rows[:, 7], rows[:, 8]) < 0.01
-    np.testing.assert_array_equal(rows[:, 6].astype(bool), old)
+    # the raw runs and Ljung-Box tests decide, Bonferroni (each at STRUCTURE_ALPHA / 2)
+    raw = np.minimum(rows[:, 7], rows[:, 8]) < 0.0025
+    np.testing.assert_array_equal(rows[:, 6].astype(bool), raw)
     assert np.sum(~rows[:, 6].astype(bool)) >= 0.95 * N_REPLICATES
     assert _power(grid, False) >= 0.90
     assert 0.90 <= _coverage(rows[:, 0], rows[:, 2], PAPER["k"]) <= 0.98
@@ -216,7 +220,7 @@ def test_white_noise_keeps_the_old_verdict_and_keys():
     r = rng.normal(size=2000)
     out = noise.residual_structure(r, None)
     assert out["test"] == "raw" and out["noise"]["model"] == "white"
-    assert out["structured"] == (min(out["runs_p"], out["ljung_box_p"]) < 0.01)
+    assert out["structured"] == (min(out["runs_p"], out["ljung_box_p"]) < 0.0025)
     assert {"structured", "runs_p", "ljung_box_p", "noise", "whitened_runs_p",
             "whitened_ljung_box_p", "trend_p"} <= set(out)
     assert noise.residual_structure(r[:20])["structured"] is None

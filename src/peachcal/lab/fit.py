@@ -29,8 +29,10 @@ __all__ = [
     "residual_structure",
 ]
 
-#: p-value under which a residual test calls the residual structured
-STRUCTURE_ALPHA = 0.01
+#: size of the structure verdict: the share of clean curves called structured, at most
+#: (Bonferroni over the tests that decide). 0.005, so that the diagnosis's false alarms
+#: on clean curves stay under 1 % (benchmarks/bench_diagnosis.py measures them)
+STRUCTURE_ALPHA = 0.005
 #: lag of the Ljung–Box test
 LJUNG_BOX_LAG = 10
 
@@ -121,7 +123,8 @@ def residual_structure(residual, t=None, noise=None):
     noise? :func:`peachcal.lab.noise.residual_structure` at :data:`STRUCTURE_ALPHA` and
     :data:`LJUNG_BOX_LAG`: the runs and Ljung–Box tests of the raw residual decide when
     the noise is white (as before), those of the prewhitened residual when it is
-    OU / AR(1). ``structured`` is False in about 98 % of cases under either noise.
+    OU / AR(1), Bonferroni over the tests that decide. ``structured`` is False in at
+    least 99 % of clean cases under either noise.
     ``noise``: the residual's noise model when already estimated (noise.estimate_noise).
     """
     return _noise.residual_structure(residual, t, alpha=STRUCTURE_ALPHA, lag=LJUNG_BOX_LAG,

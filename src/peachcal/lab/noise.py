@@ -33,9 +33,13 @@ N(0, sigma^2) innovations whatever the spacing, so sample-order tests are valid 
 even for log-spaced times (on the raw residual they are not: there they only say
 that the noise is correlated). On u: the runs test (about zero) and the Ljung–Box
 test at lag :data:`LJUNG_BOX_LAG` with lag - 1 degrees of freedom (one parameter, phi,
-was estimated from the series: Box & Pierce 1970). ``structured`` is True when either
-p-value is below alpha, as before. When the noise is ``white`` the old tests on the
-raw residual decide, unchanged, so white-noise verdicts are exactly those of before.
+was estimated from the series: Box & Pierce 1970), with a trend test and a test of the
+largest innovation (a jump). When the noise is ``white`` the runs and Ljung–Box tests
+of the raw residual decide. Every verdict is Bonferroni over the tests that decide it
+(each at alpha / 2 on white noise, alpha / 4 on correlated noise), so that a clean
+curve is called structured in at most alpha of cases; the tests at alpha each, as
+before, called two to four times as many clean curves structured, and the diagnosis
+then answered ``unexplained`` on them.
 
 Why this separates noise from missing physics. A model misfit is a smooth curve s(t)
 added to the noise. (i) When s is large against the noise, it drives the estimated
@@ -73,8 +77,10 @@ __all__ = ["LJUNG_BOX_LAG", "NOISE_ALPHA", "RHO_MAX", "STRUCTURE_ALPHA", "TREND_
            "ar1_log_det", "estimate_noise", "gls_minimize", "prewhiten", "residual_structure",
            "trend_test"]
 
-#: p-value under which a residual test calls the residual structured
-STRUCTURE_ALPHA = 0.01
+#: size of the structure verdict: the share of clean curves called structured, at most
+#: (Bonferroni over the tests that decide). 0.005, so that the diagnosis's false alarms
+#: on clean curves stay under 1 % (benchmarks/bench_diagnosis.py measures them)
+STRUCTURE_ALPHA = 0.005
 #: lag of the Ljung–Box test
 LJUNG_BOX_LAG = 10
 #: p-value (likelihood ratio, AR(1) against white) under which the noise is "ar1": strict,
@@ -272,8 +278,9 @@ def residual_structure(residual, t=None, *, alpha=STRUCTURE_ALPHA, lag=LJUNG_BOX
       :func:`trend_test`; ``jump_p``: the largest innovation against the robust sd
       (all None when the noise is white).
 
-    ``structured`` is True when a deciding p-value is below ``alpha``; on white
-    noise and on OU / AR(1) noise it is so in about 2 % of cases.
+    ``structured`` is True when a deciding p-value is below ``alpha`` divided by the
+    number of deciding tests (Bonferroni); on white noise and on OU / AR(1) noise it is
+    so in at most ``alpha`` of cases.
     """
     residual = np.asarray(residual, dtype=float)
     out = {"structured": None, "runs_p": None, "ljung_box_p": None, "noise": None,
@@ -285,7 +292,8 @@ def residual_structure(residual, t=None, *, alpha=STRUCTURE_ALPHA, lag=LJUNG_BOX
     noise = estimate_noise(residual, t) if noise is None else noise
     out.update(runs_p=runs_p, ljung_box_p=lb_p, noise=noise)
     if noise["model"] == "white":
-        out.update(structured=bool(min(runs_p, lb_p) < alpha), test="raw")
+        # two tests, Bonferroni: each at alpha / 2
+        out.update(structured=bool(min(runs_p, lb_p) < alpha / 2), test="raw")
         return out
     innovations = prewhiten(residual, t, noise["phi"])
     w_runs, w_lb = _runs_test(innovations), _ljung_box(innovations, lag, 1)

@@ -290,7 +290,7 @@ def lab_section(creep_doc, friction_doc, calibration, dem, data_dir):
         f"(t_rel ≈ {B / K:.1f} s).",
         "",
         ("Specimens whose KV residual is structured (runs or Ljung–Box test, "
-         f"p < {STRUCTURE_ALPHA:g}): "
+         f"at {STRUCTURE_ALPHA:g} together, Bonferroni): "
          + ", ".join(structured) + ". A plain KV contact misses something in these curves; "
          "`fit-creep --model kv-instant | burgers | kv2` fits the richer models."
          ) if structured else "No KV residual shows structure.",
