@@ -89,7 +89,7 @@ def cell(effects, protocol, phi, outcomes):
     """The rates of one cell from its replicates' outcomes."""
     truth = canonical(effects)
     named = either = other = 0
-    counts = {}
+    counts, wrong = {}, {}
     for found, twins, singular, _, _ in outcomes:
         found = set(found)
         twins = [set(t) for t in twins]
@@ -100,10 +100,12 @@ def cell(effects, protocol, phi, outcomes):
         other += bool(found) and not told
         for name in found:
             counts[name] = counts.get(name, 0) + 1
+            if not told and name not in truth:
+                wrong[name] = wrong.get(name, 0) + 1
     n = len(outcomes)
     return {"effects": list(effects), "protocol": protocol, "phi": phi, "replicates": n,
             "named": named / n, "named_or_indistinguishable": either / n, "other": other / n,
-            "named_counts": counts,
+            "named_counts": counts, "wrong_counts": wrong,
             "seconds_per_diagnosis": float(np.mean([o[3] for o in outcomes])),
             "samples": int(outcomes[0][4])}
 
@@ -114,9 +116,11 @@ def summarise(cells):
         hits = [c for c in cells if effect in c["effects"]]
         recall[effect] = (float(np.mean([c["named_or_indistinguishable"] for c in hits]))
                           if hits else None)
+        # precision: of the times an effect is named, the share that is not wrong (the
+        # truth holds it, or the answer is one the protocol cannot tell from the truth)
         named = sum(c["named_counts"].get(effect, 0) for c in cells)
-        right = sum(c["named_counts"].get(effect, 0) for c in hits)
-        precision[effect] = right / named if named else None
+        wrong = sum(c["wrong_counts"].get(effect, 0) for c in cells)
+        precision[effect] = 1 - wrong / named if named else None
     clean = [c for c in cells if not c["effects"]]
     false_alarm = {f"{c['protocol']}, phi {c['phi']:g}": c["other"] for c in clean}
     return {"recall": recall, "precision": precision, "false_alarm": false_alarm,

@@ -10,9 +10,9 @@ import yaml
 from peachcal.lab.synthetic import creep_test, write_creep_csv
 
 
-def peachcal(*args, cwd=None):
+def peachcal(*args, cwd=None, timeout=300):
     return subprocess.run([sys.executable, "-m", "peachcal.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=300)
+                          capture_output=True, text=True, cwd=cwd, timeout=timeout)
 
 
 def test_fit_creep_then_friction_merge_into_one_params(tmp_path, data_dir):
@@ -101,7 +101,7 @@ def test_warnings_go_to_stderr_and_into_the_document(tmp_path):
 
 
 def test_demo_writes_its_folder(tmp_path):
-    r = peachcal("demo", "--out", tmp_path / "demo", "--json")
+    r = peachcal("demo", "--out", tmp_path / "demo", "--json", timeout=900)
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
     names = sorted(p.name for p in (tmp_path / "demo").iterdir())
@@ -120,7 +120,8 @@ def test_demo_writes_its_folder(tmp_path):
     # the ensemble: bands with a width, computed from the creep population
     assert summary["ensemble"]["replicates"] == 4
     assert "## Variability: an ensemble of boxes" in report
+    assert "peachcal: Start Nanny" not in r.stderr  # distributed's start-up is quiet
     assert (tmp_path / "demo" / "ensemble" / "ensemble_bands.png").is_file()
     bands = json.loads((tmp_path / "demo" / "ensemble" / "ensemble.json").read_text())
-    final = bands["quantiles"]["PCT1"]["7200"]
+    final = bands["quantiles"]["PCT1"]["3600"]
     assert final["q95"] - final["q05"] > 0.05

@@ -133,12 +133,17 @@ def _store(out_dir, result):
 
 
 def _client(workers, scheduler):
+    import logging
+
     from dask.distributed import Client, LocalCluster
 
+    # distributed logs its start-up at INFO (nanny, workers, the dashboard's hints):
+    # the command line shows a progress bar instead, and warnings stay
+    logging.getLogger("distributed").setLevel(logging.ERROR)
     if scheduler:
         return Client(scheduler), None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=40)
+                           dashboard_address=":0", silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
