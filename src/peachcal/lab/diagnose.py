@@ -162,10 +162,20 @@ def _counts(entry):
     return entry["bic_gain"] >= MIN_BIC_GAIN and entry["white"] and entry["converged"]
 
 
-def _fit(test, model, extras):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PeachcalWarning)
-        return fit_creep(test, model, extras, seeds=False)
+def _fitter(test):
+    """fit(model, extras) of ``test``, each chain fitted once per diagnosis (several sets
+    of effects can be one chain: the joint models of coincident explanations)."""
+    done = {}
+
+    def fit(model, extras):
+        key = (model, tuple(extras))
+        if key not in done:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", PeachcalWarning)
+                done[key] = fit_creep(test, model, extras, seeds=False)
+        return done[key]
+
+    return fit
 
 
 def _entry(model, extras, fit):
@@ -267,12 +277,13 @@ def diagnose_creep(test, base=None):
                  "after": dict(before), "candidates": {}, "combinations": {}}
     if not base.residual_tests["structured"]:
         return diagnosis, base
+    fit_chain = _fitter(test)
     fits = {frozenset(): base}  # frozenset of effects -> fit
     for effect, (model, extras) in CANDIDATES.items():
         if effect == "load-ramp" and not test.step_load:
             continue  # a measured load history already holds the ramp
-        fits[frozenset({effect})] = _fit(test, model, extras)
-    _combine(test, fits)
+        fits[frozenset({effect})] = fit_chain(model, extras)
+    _combine(test, fits, fit_chain)
     # every explanation scored under one noise model, then the rule
     noise = common_noise(list(fits.values()))
     bic = {key: scored_bic(fit, noise) for key, fit in fits.items()}
@@ -325,7 +336,7 @@ def diagnose_creep(test, base=None):
         # Fisher information when the two coincide for every parameter choice
         joint = named | key
         if joint not in fits and not _redundant(joint):
-            fits[joint] = _fit(test, *combined_model(joint))
+            fits[joint] = fit_chain(*combined_model(joint))
         if joint not in fits:  # offset + drift: the drift's parts hold the offset's
             joint = max((k for k in fits if _parts(k) == _parts(named | key)), key=len,
                         default=None)
@@ -344,7 +355,7 @@ def diagnose_creep(test, base=None):
     return diagnosis, chosen
 
 
-def _combine(test, fits):
+def _combine(test, fits, fit_chain):
     """Fit the combinations worth trying (pairs, then triples where supported), pruned
     by the single effects' least-squares BIC: a generous screen (under correlated
     noise it overstates gains), the rule itself is applied afterwards under the common
@@ -378,12 +389,13 @@ def _combine(test, fits):
             # iterations. Spring and dashpot are tried together: under correlated noise
             # either alone can look white on a Burgers body
             return False
-        fit = fits[key] = _fit(test, *combined_model(key))
-        earned = min(gain(fit, fits[frozenset(p)]) for p in combinations(key, len(key) - 1)
+        fitted = fits[key] = fit_chain(*combined_model(key))
+        earned = min(gain(fitted, fits[frozenset(p)]) for p in combinations(key, len(key) - 1)
                      if frozenset(p) in fits) >= MIN_BIC_GAIN
         nonlocal explained
-        explained = explained or (earned and white(fit) and gain(fit, base) >= MIN_BIC_GAIN)
-        return earned and fit.converged and not white(fit)
+        explained = explained or (earned and white(fitted)
+                                  and gain(fitted, base) >= MIN_BIC_GAIN)
+        return earned and fitted.converged and not white(fitted)
 
     structured_pairs = [frozenset(pair) for pair in combinations(members, 2)
                         if set(pair) & set(gained) and attempt(frozenset(pair))]
