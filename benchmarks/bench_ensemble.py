@@ -2,11 +2,12 @@
 speed-up of 2 over 1 (target >= 1.7x), whether both give the same per-replicate
 numbers, and the box run's microseconds per DEM step inside a replicate.
 
-    python benchmarks/bench_ensemble.py [--replicates 6] [--vibrate 60] [--settle 20]
+    python benchmarks/bench_ensemble.py [--replicates 8] [--vibrate 600] [--settle 60]
 
 The scene is the shipped paper box (24 peaches, 12 Hz, 1 mm), shortened to
 ``--settle`` s of settling and ``--vibrate`` s of vibration so that the benchmark runs
-in minutes; per-fruit materials and diameters vary (a synthetic five-specimen creep
+in minutes (replicates of a few seconds each: the cluster's start-up, ~3 s, then
+weighs little); per-fruit materials and diameters vary (a synthetic five-specimen creep
 population, seed 3, tests/population.py's generator, calibrated here). Figures are
 printed, never asserted. On a shared machine the 2-worker figure needs two idle cores.
 """
@@ -29,9 +30,9 @@ from tests.population import calibrated_population  # noqa: E402
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--replicates", type=int, default=6)
-    parser.add_argument("--vibrate", type=float, default=60.0, help="vibration [s]")
-    parser.add_argument("--settle", type=float, default=20.0, help="settling [s]")
+    parser.add_argument("--replicates", type=int, default=8)
+    parser.add_argument("--vibrate", type=float, default=600.0, help="vibration [s]")
+    parser.add_argument("--settle", type=float, default=60.0, help="settling [s]")
     args = parser.parse_args()
     params = calibrated_population(3, 0.12)
     config = load_scene(ROOT / "data" / "scenes" / "pinto2018.yaml")
@@ -56,7 +57,8 @@ def main():
         step_wall = sum(float(s["wall_time_s"]) for s in summaries)
         print(f"{workers} worker(s): {args.replicates} replicates in {wall:.1f} s wall "
               f"({doc['completed']} completed) = {rates[workers]:.0f} replicates/hour; "
-              f"box run {step_wall / steps * 1e6:.2f} us per step inside the replicates")
+              f"box run {step_wall / steps * 1e6:.2f} us per step inside the replicates "
+              "(settling and vibration)")
     same = frames[1].equals(frames[2])
     print(f"2 workers / 1 worker: {rates[2] / rates[1]:.2f}x (target >= 1.7x); "
           f"per-replicate numbers identical: {same}")
