@@ -17,7 +17,7 @@ import statsmodels.api as sm
 from peachcal.errors import FitError, InputError, PeachcalWarning
 from peachcal.lab import noise as _noise
 from peachcal.lab.creep import CREEP_MODELS, ParameterSpec, creep_response
-from peachcal.lab.projection import projected_start
+from peachcal.lab.projection import load_path, projected_start
 
 __all__ = [
     "CreepFit",
@@ -213,16 +213,10 @@ def model_curve(model, p, test, extras=()):
     sample at t = 0 (``test.zero_sample``) is taken on the side of the jump it lies
     nearer: the baseline level (0, or x0 with ``offset``) or F*J(0+).
     """
-    if "ramp" in extras and test.step_load:
-        force = test.force * np.clip(test.t / p["t_ramp"], 0.0, 1.0)
-        x = creep_response(model, p, test.t, force, False)
-    elif "onset" in extras and test.onset_window is not None:
-        i = test.onset_index
-        t = np.insert(test.t, i, [p["t_on"], p["t_on"]])
-        force = np.insert(test.force, i, [0.0, test.force[i]])
-        x = np.delete(creep_response(model, p, t, force, False), [i, i + 1])
-    else:
-        x = creep_response(model, p, test.t, test.force, test.step_load)
+    t, force, step, inserted = load_path(test, p, extras)
+    x = creep_response(model, p, t, force, step)
+    if inserted is not None:
+        x = np.delete(x, inserted)
     if test.zero_sample is not None and x[0] != 0.0:
         level = p["x0"] if "offset" in extras else 0.0
         if abs(test.x[0] - level) < abs(test.x[0] - level - x[0]):
@@ -351,8 +345,8 @@ def _creep_report(test, spec, result, extras=()):
     noise = _noise.estimate_noise(residual, test.t)
     reported = spec.parameters + tuple(EXTRA_TERMS[e] for e in extras)
     gls_phi = None
-    if noise["model"] == "ar1" and not residual_structure(residual, test.t,
-                                                          noise)["structured"]:
+    structure = residual_structure(residual, test.t, noise)
+    if noise["model"] == "ar1" and not structure["structured"]:
         ols = result
 
         def raw(p):
@@ -373,6 +367,8 @@ def _creep_report(test, spec, result, extras=()):
             _warn(notes, f"{test.source}: the GLS refit under the correlated noise "
                          f"(phi = {noise['phi']:.3g}) failed; the standard errors assume "
                          "white noise and are too small")
+        else:  # the GLS residual and its noise: tested again
+            structure = residual_structure(residual, test.t, noise)
         curve = test.x - residual
     rss = float(residual @ residual)
     tss = float(np.sum((test.x - test.x.mean()) ** 2))
@@ -430,8 +426,7 @@ def _creep_report(test, spec, result, extras=()):
                 moduli[p.name.replace("b", "eta", 1)] = parameters[p.name].scaled(factor, "Pa s")
     return CreepFit(test=test, model=spec, parameters=parameters, correlations=correlations,
                     statistics=statistics, converged=converged, message=str(result.message),
-                    curve=curve, residual=residual,
-                    residual_tests=residual_structure(residual, test.t, noise),
+                    curve=curve, residual=residual, residual_tests=structure,
                     moduli=moduli, warnings=notes, extras=tuple(extras))
 
 

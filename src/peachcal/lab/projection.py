@@ -34,7 +34,7 @@ from scipy.optimize import least_squares, lsq_linear
 
 from peachcal.lab.superposition import kv_history
 
-__all__ = ["ABSENT", "projected_start"]
+__all__ = ["ABSENT", "load_path", "projected_start"]
 
 #: compliance of an element the data do not support, relative to the plain KV's
 ABSENT = 1e-2
@@ -44,9 +44,12 @@ RIDGE = 1e-4
 _GRID = 16
 
 
-def _history(test, times, extras):
-    """(t, force, step, inserted indices) of the load history for the given load times
-    (``t_ramp``, ``t_on``), built as lab/fit.model_curve builds it."""
+def load_path(test, times, extras):
+    """(t, force, step, inserted indices) of the load a chain with the extra terms
+    ``extras`` feels, for the load times in ``times`` (``t_ramp``, ``t_on``): a declared
+    step ramped over t_ramp; a force history whose load lands at t_on (two knots
+    inserted at ``inserted``, to be deleted from the response); else the test's own.
+    lab/fit.model_curve and the projection both build the load here."""
     if "ramp" in extras and test.step_load:
         return test.t, test.force * np.clip(test.t / times["t_ramp"], 0.0, 1.0), False, None
     if "onset" in extras and "t_on" in times:
@@ -59,7 +62,7 @@ def _history(test, times, extras):
 def _columns(model, test, extras, taus, times):
     """Design matrix: one column per compliance (instant, KV elements, flow), then the
     offset and the drift; and the lower bounds (0 for compliances, -inf otherwise)."""
-    t, force, step, inserted = _history(test, times, extras)
+    t, force, step, inserted = load_path(test, times, extras)
     columns = []
     if model.instant:
         columns.append(force)
