@@ -178,6 +178,11 @@ def _fitter(test):
     return fit
 
 
+def _chain_name(fit, skip=()):
+    """``model+term+...`` of a fit (the terms in ``skip`` left out)."""
+    return fit.model.name + "".join(f"+{x}" for x in fit.extras if x not in skip)
+
+
 def _entry(model, extras, fit):
     return {"model": model, "extras": list(extras), "rmse": fit.statistics["rmse"],
             "white": not fit.residual_tests["structured"], "converged": fit.converged}
@@ -193,7 +198,7 @@ def common_noise(fits):
     if closest is None:
         return None
     noise = estimate_noise(closest.residual, closest.test.t)
-    noise["from"] = closest.model.name + "".join(f"+{x}" for x in closest.extras)
+    noise["from"] = _chain_name(closest)
     return noise
 
 
@@ -257,7 +262,7 @@ def joint_information(fit, noise):
     jacobian = np.column_stack([prewhiten(c, test.t, phi) for c in columns]) / sigma
     values, vectors = np.linalg.eigh(jacobian.T @ jacobian)
     weakest_sd = float(1 / np.sqrt(values[0])) if values[0] > 0 else float("inf")
-    return {"model": model.name + "".join(f"+{x}" for x in extras if x != "onset"),
+    return {"model": _chain_name(fit, skip=("onset",)),
             "identifiable": bool(weakest_sd <= UNIDENTIFIABLE_SD),
             "weakest_sd": weakest_sd,
             "weakest": {n: float(v) for n, v in zip(names, vectors[:, 0], strict=True)
@@ -333,23 +338,17 @@ def diagnose_creep(test, base=None):
         if key == named:
             continue
         # the joint model (both explanations' elements and terms in one chain): singular
-        # Fisher information when the two coincide for every parameter choice
-        joint = named | key
-        if joint not in fits and not _redundant(joint):
-            fits[joint] = fit_chain(*combined_model(joint))
-        if joint not in fits:  # offset + drift: the drift's parts hold the offset's
-            joint = max((k for k in fits if _parts(k) == _parts(named | key)), key=len,
-                        default=None)
+        # Fisher information when the two coincide for every parameter choice; the
+        # fitter returns the chain's fit when another set of effects already made it
+        joint = fit_chain(*combined_model(named | key))
         twins.append({"effects": _order(key), "separate_by": separate_by(named, key),
-                      "rms_difference_sd": share,
-                      "joint": None if joint is None else joint_information(fits[joint],
-                                                                            noise)})
+                      "rms_difference_sd": share, "joint": joint_information(joint, noise)})
     diagnosis["indistinguishable_with"] = twins
     ambiguous = []
     for key in close:
         ambiguous += [e for e in _order(key - named) if e not in ambiguous]
     diagnosis["ambiguous_with"] = ambiguous
-    diagnosis["after"] = {"model": chosen.model.name + "".join(f"+{x}" for x in chosen.extras),
+    diagnosis["after"] = {"model": _chain_name(chosen),
                           "rmse": chosen.statistics["rmse"], "bic": chosen.statistics["bic"]}
     diagnosis["added_parameters"] = _added_parameters(chosen, base)
     return diagnosis, chosen
