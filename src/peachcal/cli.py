@@ -3,6 +3,7 @@ call the library, and write through :mod:`peachcal.files`. Each command imports 
 runs when it runs, so ``peachcal --help`` loads no numerical library. Bad input is one line on
 stderr and exit status 2; nothing is written unless the whole command succeeds."""
 
+import contextlib
 import functools
 import logging
 import shutil
@@ -297,6 +298,59 @@ def _seconds_list(text, option="--snapshots"):
     return values
 
 
+def _run_options(config, snapshots=None, settle=None, dt=None):
+    """Apply --snapshots (text, or a list from a record) and --settle to the scene
+    ``config``; check --dt."""
+    if snapshots:
+        config.snapshots = (_seconds_list(snapshots) if isinstance(snapshots, str)
+                            else list(snapshots))
+    if settle is not None:
+        if settle < 0:
+            raise InputError(f"--settle must be >= 0, got {settle!r}", key="--settle")
+        config.settle = settle
+    if dt is not None and not dt > 0:
+        raise InputError(f"--dt must be positive, got {dt!r}", key="--dt")
+
+
+def _workers(workers, scheduler):
+    """--workers checked; by default all cores (none with a --scheduler)."""
+    import os
+
+    if workers is not None and workers < 1:
+        raise InputError(f"--workers must be 1 or more, got {workers}", key="--workers")
+    return workers or (None if scheduler else os.cpu_count() or 1)
+
+
+@contextlib.contextmanager
+def _output_folder(folder):
+    """A folder the command writes: one it made is removed again when the command fails
+    on bad input, so that nothing is left behind."""
+    created = not Path(folder).exists()
+    try:
+        yield
+    except PeachcalError:
+        if created:
+            shutil.rmtree(folder, ignore_errors=True)
+        raise
+
+
+def _counter(show, unit, total=None):
+    """(bar, progress(done, total)) of a tqdm bar on stderr counting ``unit``; the bar
+    is None when not shown."""
+    bar = None
+    if show:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit=unit, file=sys.stderr, dynamic_ncols=True)
+
+    def progress(done, total):
+        if bar is not None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+    return bar, progress
+
+
 @main.command("simulate-box")
 @click.argument("params_file", metavar="PARAMS", required=False,
                 type=click.Path(path_type=Path))
@@ -332,14 +386,7 @@ def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, 
         params = load_params(params_file)
         scene_file = scene_file or default_scene()
         config = load_scene(scene_file)
-        if snapshots:
-            config.snapshots = _seconds_list(snapshots)
-        if settle is not None:
-            if settle < 0:
-                raise InputError(f"--settle must be >= 0, got {settle!r}", key="--settle")
-            config.settle = settle
-        if dt is not None and not dt > 0:
-            raise InputError(f"--dt must be positive, got {dt!r}", key="--dt")
+        _run_options(config, snapshots, settle, dt)
         if Path(run_dir).exists() and not Path(run_dir).is_dir():
             raise InputError("--out names a file, expected a folder", file=run_dir)
         record = run_record(params, scene_file, config, seed=seed, dt=dt)
@@ -359,16 +406,11 @@ def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, 
 
     from peachcal.report.files import box_run_figures
 
-    created = not Path(run_dir).exists()
     try:
-        summary = run_box(params, config, run_dir, seed=seed, dt=dt,
-                          resume=resume_dir is not None, progress=progress,
-                          render=box_run_figures, record=record)
-    except PeachcalError:
-        if created:
-            # a fresh run that failed leaves nothing behind
-            shutil.rmtree(run_dir, ignore_errors=True)
-        raise
+        with _output_folder(run_dir):
+            summary = run_box(params, config, run_dir, seed=seed, dt=dt,
+                              resume=resume_dir is not None, progress=progress,
+                              render=box_run_figures, record=record)
     finally:
         if bar is not None:
             bar.close()
@@ -412,7 +454,6 @@ def ensemble_cmd(params_file, replicates, out_dir, vary, scene_file, snapshots, 
                  workers, scheduler, resume_dir, dt, as_json, quiet):
     """Run many box replicates on Dask; write the bands of fruit deformation."""
     import json
-    import os
 
     from peachcal.box.ensemble import run_ensemble
     from peachcal.box.scene import load_scene
@@ -432,53 +473,30 @@ def ensemble_cmd(params_file, replicates, out_dir, vary, scene_file, snapshots, 
         raise InputError("give --out DIR (or --resume DIR)")
     if replicates < 1:
         raise InputError(f"--replicates must be 1 or more, got {replicates}", key="--replicates")
-    if workers is not None and workers < 1:
-        raise InputError(f"--workers must be 1 or more, got {workers}", key="--workers")
-    if dt is not None and not dt > 0:
-        raise InputError(f"--dt must be positive, got {dt!r}", key="--dt")
+    workers = _workers(workers, scheduler)
     params = load_params(params_file)
     scene_file = Path(scene_file or default_scene())
     config = load_scene(scene_file)
-    if snapshots:
-        config.snapshots = (_seconds_list(snapshots) if isinstance(snapshots, str)
-                            else list(snapshots))
-    if settle is not None:
-        if settle < 0:
-            raise InputError(f"--settle must be >= 0, got {settle!r}", key="--settle")
-        config.settle = settle
+    _run_options(config, snapshots, settle, dt)
     names = tuple(v.strip() for v in vary.split(",") if v.strip())
-    workers = workers or (None if scheduler else os.cpu_count() or 1)
     out_dir = Path(out_dir)
-    created = not out_dir.exists()
-    show = not (quiet or as_json) and sys.stderr.isatty()
-    bar = None
-    if show:
-        from tqdm import tqdm
-
-        bar = tqdm(total=replicates, unit="replicate", file=sys.stderr, dynamic_ncols=True)
-
-    def progress(done, total):
-        if bar is not None:
-            bar.update(done - bar.n)
+    bar, progress = _counter(not (quiet or as_json) and sys.stderr.isatty(), "replicate",
+                             replicates)
 
     from peachcal.report.files import ensemble_figures
 
     try:
-        if created:
-            out_dir.mkdir(parents=True)
-        write_atomic(out_dir / "ensemble_inputs.json", json.dumps({
-            "params_file": str(Path(params_file).resolve()),
-            "scene_file": str(scene_file.resolve()), "replicates": replicates,
-            "vary": list(names), "seed": seed, "snapshots": list(config.snapshots),
-            "settle": config.settle, "dt": dt}, indent=2) + "\n")
-        doc = run_ensemble(params, config, out_dir, replicates=replicates, seed=seed,
-                           vary=names, workers=workers, scheduler=scheduler,
-                           resume=resume_dir is not None, dt=dt, progress=progress,
-                           render=ensemble_figures)
-    except PeachcalError:
-        if created:
-            shutil.rmtree(out_dir, ignore_errors=True)
-        raise
+        with _output_folder(out_dir):
+            out_dir.mkdir(parents=True, exist_ok=True)
+            write_atomic(out_dir / "ensemble_inputs.json", json.dumps({
+                "params_file": str(Path(params_file).resolve()),
+                "scene_file": str(scene_file.resolve()), "replicates": replicates,
+                "vary": list(names), "seed": seed, "snapshots": list(config.snapshots),
+                "settle": config.settle, "dt": dt}, indent=2) + "\n")
+            doc = run_ensemble(params, config, out_dir, replicates=replicates, seed=seed,
+                               vary=names, workers=workers, scheduler=scheduler,
+                               resume=resume_dir is not None, dt=dt, progress=progress,
+                               render=ensemble_figures)
     finally:
         if bar is not None:
             bar.close()
@@ -524,7 +542,6 @@ def sensitivity_cmd(params_file, samples, out_dir, ranges, scene_file, snapshots
                     workers, scheduler, dt, as_json, quiet):
     """Global (Sobol) sensitivity of each PCT's deformation to the contact and scene
     inputs."""
-    import os
 
     from peachcal.box.scene import load_scene
     from peachcal.box.sensitivity import run_sensitivity
@@ -540,40 +557,17 @@ def sensitivity_cmd(params_file, samples, out_dir, ranges, scene_file, snapshots
         except ValueError:
             raise InputError(f"--range {item!r}: expected INPUT=S, e.g. kn=0.1",
                              key="--range") from None
-    if workers is not None and workers < 1:
-        raise InputError(f"--workers must be 1 or more, got {workers}", key="--workers")
-    if dt is not None and not dt > 0:
-        raise InputError(f"--dt must be positive, got {dt!r}", key="--dt")
+    workers = _workers(workers, scheduler)
     params = load_params(params_file)
     config = load_scene(scene_file or default_scene())
-    if snapshots:
-        config.snapshots = _seconds_list(snapshots)
-    if settle is not None:
-        if settle < 0:
-            raise InputError(f"--settle must be >= 0, got {settle!r}", key="--settle")
-        config.settle = settle
-    workers = workers or (None if scheduler else os.cpu_count() or 1)
+    _run_options(config, snapshots, settle, dt)
     out_dir = Path(out_dir)
-    created = not out_dir.exists()
-    bar = None
-    if not (quiet or as_json) and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        bar = tqdm(unit="run", file=sys.stderr, dynamic_ncols=True)
-
-    def progress(done, total):
-        if bar is not None:
-            bar.total = total
-            bar.update(done - bar.n)
-
+    bar, progress = _counter(not (quiet or as_json) and sys.stderr.isatty(), "run")
     try:
-        doc = run_sensitivity(params, config, out_dir, samples=samples, seed=seed,
-                              ranges=parsed, workers=workers, scheduler=scheduler, dt=dt,
-                              progress=progress, render=sensitivity_figures)
-    except PeachcalError:
-        if created:
-            shutil.rmtree(out_dir, ignore_errors=True)
-        raise
+        with _output_folder(out_dir):
+            doc = run_sensitivity(params, config, out_dir, samples=samples, seed=seed,
+                                  ranges=parsed, workers=workers, scheduler=scheduler,
+                                  dt=dt, progress=progress, render=sensitivity_figures)
     finally:
         if bar is not None:
             bar.close()

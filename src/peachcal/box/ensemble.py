@@ -47,8 +47,8 @@ from peachcal.errors import InputError
 from peachcal.files import write_atomic
 from peachcal.params import as_params, validate_params
 
-__all__ = ["QUANTILES", "VARY", "ensemble_quantiles", "replicate_inputs", "replicate_seeds",
-           "run_ensemble", "run_on_dask", "run_replicate"]
+__all__ = ["QUANTILES", "VARY", "box_tables", "ensemble_quantiles", "replicate_inputs",
+           "replicate_seeds", "run_ensemble", "run_on_dask", "run_replicate"]
 
 #: what a replicate may draw
 VARY = ("population", "diameters", "uncertainty")
@@ -91,18 +91,25 @@ def replicate_inputs(params, config, vary, sequence):
     return doc, replace(config, **changes), scene_seed
 
 
+def box_tables(params, config, *, seed, dt=None):
+    """One box run in a temporary folder, removed after: (summary, deformations.csv
+    text, fruits.csv text). A worker returns these; the driver writes what it keeps."""
+    folder = Path(tempfile.mkdtemp(prefix="peachcal-run-"))
+    try:
+        summary = run_box(params, config, folder, seed=seed, dt=dt)
+        return (summary, (folder / "deformations.csv").read_text(),
+                (folder / "fruits.csv").read_text())
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def run_replicate(params, config, vary, index, sequence, dt=None):
     """Run replicate ``index``; returns {replicate, seed, summary, deformations (CSV
     text), fruits (CSV text)}. Pure: the same inputs give the same numbers anywhere."""
     doc, scene, scene_seed = replicate_inputs(params, config, vary, sequence)
-    folder = Path(tempfile.mkdtemp(prefix=f"peachcal-replicate-{index:04d}-"))
-    try:
-        summary = run_box(doc, scene, folder, seed=scene_seed, dt=dt)
-        return {"replicate": index, "seed": scene_seed, "summary": summary,
-                "deformations": (folder / "deformations.csv").read_text(),
-                "fruits": (folder / "fruits.csv").read_text()}
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
+    summary, deformations, fruits = box_tables(doc, scene, seed=scene_seed, dt=dt)
+    return {"replicate": index, "seed": scene_seed, "summary": summary,
+            "deformations": deformations, "fruits": fruits}
 
 
 def ensemble_quantiles(frame):

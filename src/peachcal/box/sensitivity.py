@@ -27,8 +27,7 @@ import numpy as np
 
 from peachcal import __version__
 from peachcal.box.build import PCTS
-from peachcal.box.ensemble import run_on_dask
-from peachcal.box.run import run_box
+from peachcal.box.ensemble import box_tables, run_on_dask
 from peachcal.errors import InputError
 from peachcal.files import write_atomic
 from peachcal.params import as_params, validate_params
@@ -102,18 +101,13 @@ def _with_inputs(params, config, values):
 def run_sample(params, config, values, dt=None):
     """One box run at the input ``values``: {PCT: mean deformation [mm] at the last
     snapshot}."""
-    import shutil
-    import tempfile
+    import io
 
     import pandas as pd
 
     doc, scene = _with_inputs(params, config, values)
-    folder = Path(tempfile.mkdtemp(prefix="peachcal-sample-"))
-    try:
-        run_box(doc, scene, folder, seed=0, dt=dt)
-        frame = pd.read_csv(folder / "deformations.csv")
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
+    _, deformations, _ = box_tables(doc, scene, seed=0, dt=dt)
+    frame = pd.read_csv(io.StringIO(deformations))
     last = frame[frame.snapshot_s == frame.snapshot_s.max()]
     return {pct: float(last[last.pct == pct].deformation_mm.mean()) for pct in PCTS}
 
