@@ -45,7 +45,7 @@ from peachcal import __version__
 from peachcal.box.run import run_box
 from peachcal.errors import InputError
 from peachcal.files import write_atomic
-from peachcal.params import as_params, validate_params
+from peachcal.params import validate_params
 
 __all__ = ["QUANTILES", "VARY", "box_tables", "ensemble_quantiles", "replicate_inputs",
            "replicate_seeds", "run_ensemble", "run_on_dask", "run_replicate"]
@@ -63,14 +63,18 @@ def replicate_seeds(seed, n):
     return np.random.SeedSequence(seed).spawn(n)
 
 
-def replicate_inputs(params, config, vary, sequence):
-    """(params document, scene config, scene seed) of one replicate from its seed
-    sequence: the scene's own draws (per-fruit materials, diameters) from the first
-    child, the calibrated inputs' draws from the second."""
+def _check_vary(vary):
     unknown = [v for v in vary if v not in VARY]
     if unknown:
         raise InputError(f"unknown --vary {unknown[0]!r}: choose from {', '.join(VARY)}",
                          key="vary")
+
+
+def replicate_inputs(params, config, vary, sequence):
+    """(params document, scene config, scene seed) of one replicate from its seed
+    sequence: the scene's own draws (per-fruit materials, diameters) from the first
+    child, the calibrated inputs' draws from the second."""
+    _check_vary(vary)
     scene_seq, draw_seq = sequence.spawn(2)
     doc = json.loads(json.dumps(params))  # a copy, plain data
     changes = {}
@@ -204,11 +208,10 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
     one).
     """
     params = validate_params(params, "params")
-    as_params(params)
     if replicates < 1:
         raise InputError("--replicates must be 1 or more", key="replicates")
     vary = tuple(vary)
-    replicate_inputs(params, config, vary, np.random.SeedSequence(seed))  # checks vary
+    _check_vary(vary)
     if "population" in vary:
         pop = (params.get("creep") or {}).get("population")
         if not pop or pop.get("n_specimens", 0) < 3:
