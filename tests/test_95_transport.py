@@ -182,7 +182,9 @@ def test_truck_run_records_its_excitation_and_energy(tmp_path, params, data_dir)
     psd = pd.read_csv(tmp_path / "run" / "excitation_psd.csv")
     assert list(psd.columns) == ["frequency_Hz", "target_z_psd_g2_Hz", "z_psd_g2_Hz"]
     energy = summary["energy"]
-    assert energy["work_in_J"] > 0 and abs(energy["balance_rel"]) < 1e-6
+    # the ledger closes to ~1e-6 of the work here (2.5e-7 to 1.1e-6 across the solver's
+    # tolerance, state-pass and clip-band settings: the run is chaotic); the issue asks 1 %
+    assert energy["work_in_J"] > 0 and abs(energy["balance_rel"]) < 1e-5
     # the same run again gives the same numbers (the stream is a function of the seed)
     again = run_box(params, config, tmp_path / "again", seed=4)
     assert again["snapshots"] == summary["snapshots"]

@@ -51,8 +51,13 @@ SOLVE_RTOL = 1e-10
 MAX_CG_ITERATIONS = 400
 #: Jacobi-preconditioned CG iterations above which the block incomplete Cholesky of
 #: the translations is worth its cost, and how often (steps) Jacobi alone is tried again
-IC_WORTH = 2
+IC_WORTH = 1
 IC_PROBE_STEPS = 100
+#: a factorization serves as the preconditioner of later solves while the contacts of
+#: the solve and their dashpots are those it was made for, for at most this many steps
+#: (only the normals have turned since: the preconditioner is then inexact, still
+#: symmetric positive definite, and the CG's tolerance is unchanged)
+IC_REFRESH_STEPS = 20
 MAX_STATE_PASSES = 6
 MAX_STATE_CHANGES = 2
 #: share of the force scale below which a contact's force counts as nil
@@ -705,6 +710,17 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     in_ic = np.zeros(n_s, dtype=np.int64)
     prefer_ic = False
     since_probe = 0
+    # the factorization in ic_*: made at step ic_step (-1: none) for the contacts
+    # stamped ic_epoch in ic_stamp with dashpots ic_b, ic_cs; ic_good: it succeeded;
+    # ic_fresh: the CG iterations with it when new
+    ic_step = -1
+    ic_epoch = 0
+    ic_n = 0
+    ic_good = False
+    ic_fresh = 0
+    ic_stamp = np.zeros(n_slots, dtype=np.int64)
+    ic_b = np.zeros(n_slots)
+    ic_cs = np.zeros(n_slots)
     ic_block = np.zeros((n_s, 9))
     ic_block_inv = np.zeros((n_s, 9))
     ic_lower = np.zeros((n_slots, 9))
@@ -754,6 +770,12 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     pos_ref = np.zeros((n_s, 3))
     wdisp_ref = np.zeros((n_w, 3))
     skin = SKIN_SHARE * np.min(radius) if n_s > 0 else 0.0
+    # dormant slots (docs/dem.md, "Cost of a step"): a slot found apart by the cheap test
+    # keeps its gap plus twice the bodies' largest relative travel so far, and is not
+    # looked at while that stays above twice the travel now plus the reach of a step
+    dormant = np.full(n_slots, -math.inf)
+    travel = 0.0  # the sum over this call's steps of the largest move relative to wall 0
+    r_max = np.max(radius) if n_s > 0 else 0.0
     # a streamed wall's window must hold every step of this call
     if time[0] + n_steps * dt > stream_end(w_kind, w_freq, w_tab_t, w_tab_n) * (1.0 + 1e-12):
         return STREAM_ENDED
@@ -787,12 +809,24 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
 
         # --- contacts: geometry and the explicit parts of their forces ---------------
         vmax2 = 0.0  # the largest speed of a body or wall, squared
-        for i in range(n_s):
-            vmax2 = max(vmax2, vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
         for j in range(n_w):
             for d in range(3):
                 wvel[j, d] = (wdisp1[j, d] - wdisp0[j, d]) / dt
             vmax2 = max(vmax2, wvel[j, 0] ** 2 + wvel[j, 1] ** 2 + wvel[j, 2] ** 2)
+        # the same relative to the first wall (the frame of the dormant slots)
+        f0, f1, f2 = (wvel[0, 0], wvel[0, 1], wvel[0, 2]) if n_w > 0 else (0.0, 0.0, 0.0)
+        vrel2 = 0.0
+        for j in range(n_w):
+            vrel2 = max(vrel2, (wvel[j, 0] - f0) ** 2 + (wvel[j, 1] - f1) ** 2
+                        + (wvel[j, 2] - f2) ** 2)
+        for i in range(n_s):
+            vmax2 = max(vmax2, vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+            vrel2 = max(vrel2, (vel[i, 0] - f0) ** 2 + (vel[i, 1] - f1) ** 2
+                        + (vel[i, 2] - f2) ** 2)
+        # a dormant slot's gap is at least its key less twice the travel since; the
+        # margin of the speculative test is at most 2 dt |v_a - v_b| + reach_fixed
+        awake = 2.0 * travel + 4.0 * dt * math.sqrt(vrel2) + reach_fixed \
+            + REACH_SLACK * r_max * (1.0 + travel)
         n_active = 0
         force_scale = body_force_scale
         for j in range(n_w):
@@ -805,6 +839,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                                    delta2)
         for q_c in range(n_candidates):
             c = candidates[q_c]
+            if dormant[c] > awake:
+                continue  # inactive, at rest and apart, and beyond this step's reach
             a, b = slot_a[c], slot_b[c]
             if slot_wall[c]:
                 height = 0.0
@@ -823,7 +859,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         speculative[c] = False
                         if apart[c] == 0.0 and -dl > IMPACT_GAP_SHARE * radius[a]:
                             _lose(c, t0, apart, episode, dissipated, events, n_events)
+                        if apart[c] == 1.0:
+                            dormant[c] = -dl + 2.0 * travel
                         continue
+                dormant[c] = -math.inf
                 for d in range(3):
                     nrm[c, d] = w_normal[b, d]
                     vwall[c, d] = wvel[b, d]
@@ -846,9 +885,13 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                                 + IMPACT_GAP_SHARE * min(radius[a], radius[b])
                             if dist2 > lost * lost:
                                 _lose(c, t0, apart, episode, dissipated, events, n_events)
+                        if apart[c] == 1.0:
+                            dormant[c] = math.sqrt(dist2) - radius[a] - radius[b] \
+                                + 2.0 * travel
                         continue
                 dist = math.sqrt(dist2)
                 dl = radius[a] + radius[b] - dist
+                dormant[c] = -math.inf
                 if dist > 0.0:
                     inv_dist = 1.0 / dist
                     for d in range(3):
@@ -965,6 +1008,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             # right-hand side, its part of the Jacobi diagonal, and the DOFs it couples
             for k in range(n_dof):
                 is_coupled[k] = 0
+            # the contacts and dashpots of the last factorization, unchanged?
+            ic_same = ic_step >= 0 and n_active == ic_n
             for q in range(n_active):
                 c = active[q]
                 st = trial_state[c]
@@ -973,6 +1018,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     cs_eff[c] = 0.0
                     for d in range(3):
                         f_used[c, d] = 0.0
+                    if ic_stamp[c] != ic_epoch or ic_b[c] != 0.0 or ic_cs[c] != 0.0:
+                        ic_same = False
                     continue
                 a, b = slot_a[c], slot_b[c]
                 ia = 6 * a
@@ -984,6 +1031,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 cs = laws[slot_law[c], CS] if stick else 0.0
                 b_eff[c] = bc
                 cs_eff[c] = cs
+                if ic_stamp[c] != ic_epoch or ic_b[c] != bc or ic_cs[c] != cs:
+                    ic_same = False
                 n0, n1, n2 = nrm[c, 0], nrm[c, 1], nrm[c, 2]
                 # explicit force on a: normal spring part and shear (elastic or slip)
                 for d in range(3):
@@ -1050,15 +1099,30 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     inv_diag[k] = 1.0 / diag[k]
                 else:
                     u[k] = rhs[k] * inv_mass[k]
-            # the block incomplete Cholesky costs about one CG iteration: used while
-            # Jacobi alone would take more than IC_WORTH iterations (tried again every
-            # IC_PROBE_STEPS steps)
+            # the block incomplete Cholesky: used while Jacobi alone would take more
+            # than IC_WORTH iterations (tried again every IC_PROBE_STEPS steps), made
+            # anew when the solve's contacts or dashpots change, every IC_REFRESH_STEPS
+            # steps, or when the CG needs more than one iteration beyond a fresh one's
             use_ic = False
+            reused = False
             if prefer_ic and since_probe < IC_PROBE_STEPS:
-                use_ic = _factor_translations(h_v, n_s, mass, free, is_coupled, active,
-                                              n_active, slot_a, slot_b, slot_wall, nrm,
-                                              b_eff, cs_eff, in_ic, ic_block, ic_block_inv,
-                                              ic_lower)
+                if ic_same and counters[0] - ic_step < IC_REFRESH_STEPS:
+                    use_ic = ic_good
+                    reused = True
+                else:
+                    use_ic = _factor_translations(h_v, n_s, mass, free, is_coupled, active,
+                                                  n_active, slot_a, slot_b, slot_wall, nrm,
+                                                  b_eff, cs_eff, in_ic, ic_block,
+                                                  ic_block_inv, ic_lower)
+                    ic_good = use_ic
+                    ic_step = counters[0]
+                    ic_epoch += 1
+                    ic_n = n_active
+                    for q in range(n_active):
+                        c = active[q]
+                        ic_stamp[c] = ic_epoch
+                        ic_b[c] = b_eff[c]
+                        ic_cs[c] = cs_eff[c]
             iterations = _solve_coupled(u, rhs, h_v, n_s, mass_dof, inv_diag, use_ic, in_ic,
                                         ic_block_inv, ic_lower, active, n_active, slot_a,
                                         slot_b, slot_wall, w_kind, nrm, la, lb, b_eff,
@@ -1068,6 +1132,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             if not use_ic:
                 prefer_ic = iterations > IC_WORTH
                 since_probe = 0
+            elif not reused:
+                ic_fresh = iterations
+            elif iterations > ic_fresh + 1:
+                ic_step = -1  # the normals have turned too far: factor anew
             counters[1] += iterations
             # contact states implied by u+: clipped normal force, Coulomb sliding
             changed = False
@@ -1127,6 +1195,16 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             kinetic0, potential0 = _kinetic_potential(vel, angvel, pos, mass, inertia, gravity,
                                                       w_kind, w_mass, w_normal, w_s, w_sdot)
             e_start += kinetic0 + potential0
+        # the frame's move over the step (the first wall's), for the dormant slots
+        m0, m1, m2 = 0.0, 0.0, 0.0
+        if n_w > 0:
+            if w_kind[0] == LOADED:
+                m0, m1, m2 = (dt * u[6 * n_s] * w_normal[0, 0], dt * u[6 * n_s] * w_normal[0, 1],
+                              dt * u[6 * n_s] * w_normal[0, 2])
+            else:
+                m0, m1, m2 = (wdisp1[0, 0] - wdisp0[0, 0], wdisp1[0, 1] - wdisp0[0, 1],
+                              wdisp1[0, 2] - wdisp0[0, 2])
+        travel2 = 0.0
         for i in range(n_s):
             move2 = 0.0
             for d in range(3):
@@ -1140,11 +1218,22 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 return NONFINITE
             if move2 > (MAX_MOVE_SHARE * radius[i]) ** 2:
                 return STEP_TOO_LARGE
+            travel2 = max(travel2, (dt * u[6 * i] - m0) ** 2 + (dt * u[6 * i + 1] - m1) ** 2
+                          + (dt * u[6 * i + 2] - m2) ** 2)
         for j in range(n_w):
             if w_kind[j] == LOADED:
                 w_sdot[j] = u[6 * n_s + j]
                 work += dt * _table(w_tab_t, w_tab_v, w_tab_n, j, t1, 0) * w_sdot[j]
                 w_s[j] += dt * w_sdot[j]
+                s_move = dt * w_sdot[j]
+                travel2 = max(travel2, (s_move * w_normal[j, 0] - m0) ** 2
+                              + (s_move * w_normal[j, 1] - m1) ** 2
+                              + (s_move * w_normal[j, 2] - m2) ** 2)
+            else:
+                travel2 = max(travel2, (wdisp1[j, 0] - wdisp0[j, 0] - m0) ** 2
+                              + (wdisp1[j, 1] - wdisp0[j, 1] - m1) ** 2
+                              + (wdisp1[j, 2] - wdisp0[j, 2] - m2) ** 2)
+        travel += math.sqrt(travel2)
         elastic = 0.0
         # wrel holds the contact velocities of u+ (from the last state check)
         for q in range(n_active):
