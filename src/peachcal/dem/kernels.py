@@ -1034,47 +1034,63 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 if ic_stamp[c] != ic_epoch or ic_b[c] != bc or ic_cs[c] != cs:
                     ic_same = False
                 n0, n1, n2 = nrm[c, 0], nrm[c, 1], nrm[c, 2]
-                # explicit force on a: normal spring part and shear (elastic or slip)
-                for d in range(3):
-                    f_used[c, d] = shear[c, d] if stick else f_tan[c, d]
-                g0 = a_expl[c] * n0 + f_used[c, 0]
-                g1 = a_expl[c] * n1 + f_used[c, 1]
-                g2 = a_expl[c] * n2 + f_used[c, 2]
-                # prescribed wall velocity: its drag through the dashpots is known
+                # explicit force on a, g = gn n + e: the normal spring part, and the
+                # shear (elastic or slip) as e; a prescribed wall's velocity adds its
+                # known drag through the dashpots to both
+                gn = a_expl[c]
+                e0 = shear[c, 0] if stick else f_tan[c, 0]
+                e1 = shear[c, 1] if stick else f_tan[c, 1]
+                e2 = shear[c, 2] if stick else f_tan[c, 2]
+                f_used[c, 0], f_used[c, 1], f_used[c, 2] = e0, e1, e2
                 if wall and not loaded:
                     v0, v1, v2 = vwall[c, 0], vwall[c, 1], vwall[c, 2]
                     vn = v0 * n0 + v1 * n1 + v2 * n2
-                    g0 += bc * vn * n0 + cs * (v0 - vn * n0)
-                    g1 += bc * vn * n1 + cs * (v1 - vn * n1)
-                    g2 += bc * vn * n2 + cs * (v2 - vn * n2)
-                q0 = n1 * g2 - n2 * g1  # n x g
-                q1 = n2 * g0 - n0 * g2
-                q2 = n0 * g1 - n1 * g0
+                    gn += bc * vn
+                    if cs != 0.0:
+                        e0 += cs * (v0 - vn * n0)
+                        e1 += cs * (v1 - vn * n1)
+                        e2 += cs * (v2 - vn * n2)
+                g0 = gn * n0 + e0
+                g1 = gn * n1 + e1
+                g2 = gn * n2 + e2
                 rhs[ia] += h_v * g0
                 rhs[ia + 1] += h_v * g1
                 rhs[ia + 2] += h_v * g2
-                rhs[ia + 3] -= h_v * la[c] * q0
-                rhs[ia + 4] -= h_v * la[c] * q1
-                rhs[ia + 5] -= h_v * la[c] * q2
                 if loaded:
                     rhs[6 * n_s + b] -= h_v * (g0 * n0 + g1 * n1 + g2 * n2)
                 elif not wall:
                     rhs[ib] -= h_v * g0
                     rhs[ib + 1] -= h_v * g1
                     rhs[ib + 2] -= h_v * g2
-                    rhs[ib + 3] -= h_v * lb[c] * q0
-                    rhs[ib + 4] -= h_v * lb[c] * q1
-                    rhs[ib + 5] -= h_v * lb[c] * q2
-                # Jacobi preconditioner: the diagonal of dt C
-                for d in range(3):
-                    n2d = nrm[c, d] ** 2
-                    tr = h_v * (bc * n2d + cs * (1.0 - n2d))
-                    rot = h_v * cs * (1.0 - n2d)
-                    diag[ia + d] += tr
-                    diag[ia + 3 + d] += rot * la[c] ** 2
+                # the torque: n x g = n x e (a force along n has none)
+                if e0 != 0.0 or e1 != 0.0 or e2 != 0.0:
+                    q0 = n1 * e2 - n2 * e1
+                    q1 = n2 * e0 - n0 * e2
+                    q2 = n0 * e1 - n1 * e0
+                    rhs[ia + 3] -= h_v * la[c] * q0
+                    rhs[ia + 4] -= h_v * la[c] * q1
+                    rhs[ia + 5] -= h_v * la[c] * q2
                     if not wall:
-                        diag[ib + d] += tr
-                        diag[ib + 3 + d] += rot * lb[c] ** 2
+                        rhs[ib + 3] -= h_v * lb[c] * q0
+                        rhs[ib + 4] -= h_v * lb[c] * q1
+                        rhs[ib + 5] -= h_v * lb[c] * q2
+                # Jacobi preconditioner: the diagonal of dt C
+                if cs == 0.0:
+                    for d in range(3):
+                        tr = h_v * bc * nrm[c, d] ** 2
+                        diag[ia + d] += tr
+                        if not wall:
+                            diag[ib + d] += tr
+                else:
+                    for d in range(3):
+                        n2d = nrm[c, d] ** 2
+                        tr = h_v * (bc * n2d + cs * (1.0 - n2d))
+                        rot = h_v * cs * (1.0 - n2d)
+                        diag[ia + d] += tr
+                        diag[ia + 3 + d] += rot * la[c] ** 2
+                        if not wall:
+                            diag[ib + d] += tr
+                            diag[ib + 3 + d] += rot * lb[c] ** 2
                 if loaded:
                     diag[6 * n_s + b] += h_v * bc
                 # the DOFs a dashpot of this solve couples; every other free DOF has
@@ -1091,14 +1107,12 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     for d in range(3):
                         is_coupled[ib + d] = 1
                         is_coupled[ib + 3 + d] |= spin
+            # branch-free (it vectorises): a blocked DOF is held at zero, a coupled
+            # one keeps its warm start for the CG, the others are solved here
             for k in range(n_dof):
-                inv_diag[k] = 0.0
-                if free[k] == 0.0:
-                    u[k] = 0.0
-                elif is_coupled[k]:
-                    inv_diag[k] = 1.0 / diag[k]
-                else:
-                    u[k] = rhs[k] * inv_mass[k]
+                cf = free[k] * is_coupled[k]
+                inv_diag[k] = cf / diag[k]
+                u[k] = free[k] * (u[k] if cf > 0.0 else rhs[k] * inv_mass[k])
             # the block incomplete Cholesky: used while Jacobi alone would take more
             # than IC_WORTH iterations (tried again every IC_PROBE_STEPS steps), made
             # anew when the solve's contacts or dashpots change, every IC_REFRESH_STEPS
