@@ -770,12 +770,19 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     pos_ref = np.zeros((n_s, 3))
     wdisp_ref = np.zeros((n_w, 3))
     skin = SKIN_SHARE * np.min(radius) if n_s > 0 else 0.0
-    # dormant slots (docs/dem.md, "Cost of a step"): a slot found apart by the cheap test
-    # keeps its gap plus twice the bodies' largest relative travel so far, and is not
-    # looked at while that stays above twice the travel now plus the reach of a step
+    # dormant slots (docs/dem.md, "Cost of a step"): a slot found apart, at rest and
+    # beyond the step's margin keeps, as its key, its gap plus the travel so far that
+    # could close it, and is not looked at while the key stays above that travel now
+    # plus the largest margin of a step. Travel and speeds are relative to the first
+    # wall: a pair's gap closes by no more than twice the largest move of a body or
+    # wall, a wall's gap by no more than the moves along its normal, axis by axis
     dormant = np.full(n_slots, -math.inf)
-    travel = 0.0  # the sum over this call's steps of the largest move relative to wall 0
-    r_max = np.max(radius) if n_s > 0 else 0.0
+    travel = 0.0  # the sum over this call's steps of the largest move
+    travel_axis = np.zeros(3)  # the same per axis, bodies' and walls' largest added
+    speed_axis = np.zeros(3)  # the largest speed per axis, bodies' and walls' added
+    wall_travel = np.zeros(n_w)  # travel_axis along each wall's normal
+    wall_awake = np.zeros(n_w)  # the threshold of each wall's slots
+    slack = REACH_SLACK * (np.max(radius) if n_s > 0 else 0.0)
     # a streamed wall's window must hold every step of this call
     if time[0] + n_steps * dt > stream_end(w_kind, w_freq, w_tab_t, w_tab_n) * (1.0 + 1e-12):
         return STREAM_ENDED
@@ -816,17 +823,35 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         # the same relative to the first wall (the frame of the dormant slots)
         f0, f1, f2 = (wvel[0, 0], wvel[0, 1], wvel[0, 2]) if n_w > 0 else (0.0, 0.0, 0.0)
         vrel2 = 0.0
+        s0, s1, s2 = 0.0, 0.0, 0.0
         for j in range(n_w):
             vrel2 = max(vrel2, (wvel[j, 0] - f0) ** 2 + (wvel[j, 1] - f1) ** 2
                         + (wvel[j, 2] - f2) ** 2)
+            s0 = max(s0, abs(wvel[j, 0] - f0))
+            s1 = max(s1, abs(wvel[j, 1] - f1))
+            s2 = max(s2, abs(wvel[j, 2] - f2))
+        speed_axis[0], speed_axis[1], speed_axis[2] = s0, s1, s2
+        s0, s1, s2 = 0.0, 0.0, 0.0
         for i in range(n_s):
             vmax2 = max(vmax2, vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
             vrel2 = max(vrel2, (vel[i, 0] - f0) ** 2 + (vel[i, 1] - f1) ** 2
                         + (vel[i, 2] - f2) ** 2)
-        # a dormant slot's gap is at least its key less twice the travel since; the
-        # margin of the speculative test is at most 2 dt |v_a - v_b| + reach_fixed
-        awake = 2.0 * travel + 4.0 * dt * math.sqrt(vrel2) + reach_fixed \
-            + REACH_SLACK * r_max * (1.0 + travel)
+            s0 = max(s0, abs(vel[i, 0] - f0))
+            s1 = max(s1, abs(vel[i, 1] - f1))
+            s2 = max(s2, abs(vel[i, 2] - f2))
+        speed_axis[0] += s0
+        speed_axis[1] += s1
+        speed_axis[2] += s2
+        # a dormant slot's gap is at least its key less the travel since; the margin
+        # of the speculative test is at most 2 dt |(v_a - v_b).n| + reach_fixed
+        awake = 2.0 * travel + 4.0 * dt * math.sqrt(vrel2) + reach_fixed + slack
+        for j in range(n_w):
+            wall_travel[j] = 0.0
+            wall_awake[j] = reach_fixed + slack
+            for d in range(3):
+                wall_travel[j] += abs(w_normal[j, d]) * travel_axis[d]
+                wall_awake[j] += abs(w_normal[j, d]) * 2.0 * dt * speed_axis[d]
+            wall_awake[j] += wall_travel[j]
         n_active = 0
         force_scale = body_force_scale
         for j in range(n_w):
@@ -839,9 +864,9 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                                    delta2)
         for q_c in range(n_candidates):
             c = candidates[q_c]
-            if dormant[c] > awake:
-                continue  # inactive, at rest and apart, and beyond this step's reach
             a, b = slot_a[c], slot_b[c]
+            if dormant[c] > (wall_awake[b] if slot_wall[c] else awake):
+                continue  # inactive, at rest and apart, and beyond this step's reach
             if slot_wall[c]:
                 height = 0.0
                 for d in range(3):
@@ -860,7 +885,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         if apart[c] == 0.0 and -dl > IMPACT_GAP_SHARE * radius[a]:
                             _lose(c, t0, apart, episode, dissipated, events, n_events)
                         if apart[c] == 1.0:
-                            dormant[c] = -dl + 2.0 * travel
+                            dormant[c] = -dl + wall_travel[b]
                         continue
                 dormant[c] = -math.inf
                 for d in range(3):
@@ -929,6 +954,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     dissip += laws[li, CN2] * dd2 * dd2 / dt
                     dissipated[c] += laws[li, CN2] * dd2 * dd2 / dt
                     scheme += 0.5 * laws[li, KN2] * dd2 * dd2
+                if delta2[c] == 0.0 and apart[c] == 1.0:
+                    dormant[c] = -dl + (wall_travel[b] if slot_wall[c] else 2.0 * travel)
                 continue
             if dl > MAX_OVERLAP_SHARE * rmin:
                 return EXCESSIVE_OVERLAP
@@ -1219,6 +1246,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 m0, m1, m2 = (wdisp1[0, 0] - wdisp0[0, 0], wdisp1[0, 1] - wdisp0[0, 1],
                               wdisp1[0, 2] - wdisp0[0, 2])
         travel2 = 0.0
+        s0, s1, s2 = 0.0, 0.0, 0.0
         for i in range(n_s):
             move2 = 0.0
             for d in range(3):
@@ -1232,22 +1260,30 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 return NONFINITE
             if move2 > (MAX_MOVE_SHARE * radius[i]) ** 2:
                 return STEP_TOO_LARGE
-            travel2 = max(travel2, (dt * u[6 * i] - m0) ** 2 + (dt * u[6 * i + 1] - m1) ** 2
-                          + (dt * u[6 * i + 2] - m2) ** 2)
+            e0, e1, e2 = dt * u[6 * i] - m0, dt * u[6 * i + 1] - m1, dt * u[6 * i + 2] - m2
+            travel2 = max(travel2, e0 * e0 + e1 * e1 + e2 * e2)
+            s0, s1, s2 = max(s0, abs(e0)), max(s1, abs(e1)), max(s2, abs(e2))
+        travel_axis[0] += s0
+        travel_axis[1] += s1
+        travel_axis[2] += s2
+        s0, s1, s2 = 0.0, 0.0, 0.0
         for j in range(n_w):
             if w_kind[j] == LOADED:
                 w_sdot[j] = u[6 * n_s + j]
                 work += dt * _table(w_tab_t, w_tab_v, w_tab_n, j, t1, 0) * w_sdot[j]
                 w_s[j] += dt * w_sdot[j]
                 s_move = dt * w_sdot[j]
-                travel2 = max(travel2, (s_move * w_normal[j, 0] - m0) ** 2
-                              + (s_move * w_normal[j, 1] - m1) ** 2
-                              + (s_move * w_normal[j, 2] - m2) ** 2)
+                e0, e1, e2 = (s_move * w_normal[j, 0] - m0, s_move * w_normal[j, 1] - m1,
+                              s_move * w_normal[j, 2] - m2)
             else:
-                travel2 = max(travel2, (wdisp1[j, 0] - wdisp0[j, 0] - m0) ** 2
-                              + (wdisp1[j, 1] - wdisp0[j, 1] - m1) ** 2
-                              + (wdisp1[j, 2] - wdisp0[j, 2] - m2) ** 2)
+                e0, e1, e2 = (wdisp1[j, 0] - wdisp0[j, 0] - m0, wdisp1[j, 1] - wdisp0[j, 1] - m1,
+                              wdisp1[j, 2] - wdisp0[j, 2] - m2)
+            travel2 = max(travel2, e0 * e0 + e1 * e1 + e2 * e2)
+            s0, s1, s2 = max(s0, abs(e0)), max(s1, abs(e1)), max(s2, abs(e2))
         travel += math.sqrt(travel2)
+        travel_axis[0] += s0
+        travel_axis[1] += s1
+        travel_axis[2] += s2
         elastic = 0.0
         # wrel holds the contact velocities of u+ (from the last state check)
         for q in range(n_active):
