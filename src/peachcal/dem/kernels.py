@@ -53,6 +53,9 @@ MAX_CG_ITERATIONS = 400
 #: the translations is worth its cost, and how often (steps) Jacobi alone is tried again
 IC_WORTH = 1
 IC_PROBE_STEPS = 100
+#: while Jacobi alone keeps taking more than twice the factorization's iterations (+1),
+#: the trials come at twice the interval each time, up to this many steps
+IC_PROBE_MAX_STEPS = 1600
 #: a factorization serves as the preconditioner of later solves while the contacts of
 #: the solve and their dashpots are those it was made for, for at most this many steps
 #: (only the normals have turned since: the preconditioner is then inexact, still
@@ -710,6 +713,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     in_ic = np.zeros(n_s, dtype=np.int64)
     prefer_ic = False
     since_probe = 0
+    probe_every = IC_PROBE_STEPS
     # the factorization in ic_*: made at step ic_step (-1: none) for the contacts
     # stamped ic_epoch in ic_stamp with dashpots ic_b, ic_cs; ic_good: it succeeded;
     # ic_fresh: the CG iterations with it when new
@@ -1141,12 +1145,12 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 inv_diag[k] = cf / diag[k]
                 u[k] = free[k] * (u[k] if cf > 0.0 else rhs[k] * inv_mass[k])
             # the block incomplete Cholesky: used while Jacobi alone would take more
-            # than IC_WORTH iterations (tried again every IC_PROBE_STEPS steps), made
+            # than IC_WORTH iterations (tried again every probe_every steps), made
             # anew when the solve's contacts or dashpots change, every IC_REFRESH_STEPS
             # steps, or when the CG needs more than one iteration beyond a fresh one's
             use_ic = False
             reused = False
-            if prefer_ic and since_probe < IC_PROBE_STEPS:
+            if prefer_ic and since_probe < probe_every:
                 if ic_same and counters[0] - ic_step < IC_REFRESH_STEPS:
                     use_ic = ic_good
                     reused = True
@@ -1171,6 +1175,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             if iterations < 0:
                 return SOLVER_FAILED
             if not use_ic:
+                if prefer_ic and iterations > 2 * ic_fresh + 1:
+                    probe_every = min(2 * probe_every, IC_PROBE_MAX_STEPS)
+                else:
+                    probe_every = IC_PROBE_STEPS
                 prefer_ic = iterations > IC_WORTH
                 since_probe = 0
             elif not reused:
