@@ -250,3 +250,40 @@ def test_a_step_above_the_stability_limit_is_refused():
     assert limit == pytest.approx(2 * math.sqrt(MASS / 2000.0))
     with pytest.raises(SimulationError, match="above the stability limit"):
         Simulation(scene, dt=1.01 * limit)
+
+
+def _approaching_scene():
+    """Fruits that close gaps while the contact loop would let their slots sleep: one
+    sliding at a side wall, two sliding at each other, one dropped beside a side wall
+    (gravity along z, fixed walls, no tangential terms)."""
+    from peachcal.dem.builders import box_walls
+    fruit = Material(kn=1044.0, cn=38750.0, mu=0.512, density=1032.0)
+    size = (0.4, 0.12)
+    positions = [[0.30, 0.03, R], [0.06, 0.09, R], [0.20, 0.09, R], [0.36, 0.09, R + 0.02]]
+    velocities = [[0.15, 0.0, 0.0], [0.12, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.01, 0.0, 0.0]]
+    return Scene(materials=[fruit, WOOD], positions=positions, radii=R, sphere_material=0,
+                 velocities=velocities, walls=box_walls(size, material=1))
+
+
+def test_dormant_slots_wake_before_their_gap_closes():
+    """A call keeps apart slots out of its contact loop while their gap stays beyond
+    any step's reach (kernels.advance, "dormant"); a call of one step keeps none. The
+    same run in calls of one step and of 4000 steps must meet the same contacts at the
+    same steps: positions and contact forces agree to round-off and the CG's
+    tolerance (a slot woken late would change an impact's step or overlap by far more)."""
+    times = np.linspace(0.05, 1.5, 30)
+
+    def probe(p):
+        return np.concatenate([p.pos.ravel(), p.fprev])
+
+    one = Simulation(_approaching_scene(), dt=1e-3)
+    many = Simulation(_approaching_scene(), dt=1e-3)
+    a = np.array(one.record(times, probe, chunk_steps=1))
+    b = np.array(many.record(times, probe, chunk_steps=4000))
+    n_pos = one.packed.pos.size
+    assert np.max(np.abs(a[:, :n_pos] - b[:, :n_pos])) < 1e-9 * R
+    assert np.max(np.abs(a[:, n_pos:] - b[:, n_pos:])) < 1e-6 * np.max(np.abs(a[:, n_pos:]))
+    # every fruit met its wall or neighbour, and the dropped one landed
+    peak, impacts = one.contact_totals()
+    _, impacts_many = many.contact_totals()
+    assert np.array_equal(impacts, impacts_many) and np.sum(impacts) >= 5
