@@ -63,9 +63,11 @@ def _preconditioner(n_s, pairs, walls, seed):
     in_ic = np.zeros(n_s, np.int64)
     block, block_inv = np.zeros((n_s, 9)), np.zeros((n_s, 9))
     lower = np.zeros((n_slots, 9))
+    ic_pairs, ic_bodies = np.zeros((n_slots, 3), np.int64), np.zeros(n_s, np.int64)
+    ic_count = np.zeros(2, np.int64)
     ok = kernels._factor_translations(H, n_s, mass, free, is_coupled, active, n_slots,
                                       slot_a, slot_b, slot_wall, nrm, b_eff, cs_eff, in_ic,
-                                      block, block_inv, lower)
+                                      block, block_inv, lower, ic_pairs, ic_bodies, ic_count)
     assert ok
     inv_diag = np.ones(n_dof)
     translations = np.array([6 * i + d for i in range(n_s) for d in range(3)])
@@ -74,8 +76,8 @@ def _preconditioner(n_s, pairs, walls, seed):
     for col, k in enumerate(translations):
         r = np.zeros(n_dof)
         r[k] = 1.0
-        kernels._precondition(r, z, inv_diag, n_s, True, in_ic, block_inv, lower, active,
-                              n_slots, slot_a, slot_b, slot_wall)
+        kernels._precondition(r, z, inv_diag, True, block_inv, lower, ic_pairs, ic_bodies,
+                              ic_count)
         p_inv[:, col] = z[translations]
     a_tt = _translational_matrix(n_s, mass, slot_a, slot_b, slot_wall, nrm, b_eff, cs_eff)
     return p_inv, a_tt

@@ -292,7 +292,8 @@ def _invert_block(block, i, out):
 
 @njit(cache=True)
 def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_a, slot_b,
-                         slot_wall, nrm, b_eff, cs_eff, in_ic, block, block_inv, lower):
+                         slot_wall, nrm, b_eff, cs_eff, in_ic, block, block_inv, lower,
+                         ic_pairs, ic_bodies, ic_count):
     """Block incomplete Cholesky, A ~ L D L^T, of the translational part of M + h C:
     one 3x3 block per body, one off-diagonal block per sphere pair in contact, no fill
     (IC(0)), eliminated in body order. A contact's block is K = h (b n n^T + cs (I -
@@ -300,8 +301,11 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
     is left to the Jacobi part of the preconditioner. Exact where each body touches at
     most one body of a higher index, as in the columns of a box (eliminating a body then
     makes no fill): CG ends in one iteration whatever the materials; elsewhere (cycles,
-    a body under two others) approximate and still symmetric positive definite. Returns
-    False when a pivot block is not positive definite (the caller uses Jacobi alone)."""
+    a body under two others) approximate and still symmetric positive definite. The
+    factor is listed for _precondition: the eliminated pairs in order as rows (6 a,
+    6 b, slot) of ic_pairs, the bodies in it in ic_bodies, their numbers in ic_count.
+    Returns False when a pivot block is not positive definite (the caller uses Jacobi
+    alone)."""
     for i in range(n_s):
         k = 6 * i
         ok = (is_coupled[k] == 1 and is_coupled[k + 1] == 1 and is_coupled[k + 2] == 1
@@ -327,6 +331,7 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
                     block[b, 3 * d + e] += v
     # elimination in slot order: pairs (a < b) are ordered by a, so every contact of a
     # body with a lower one comes before its own: its block is final when first used
+    n_pairs = 0
     for q in range(n_active):
         c = active[q]
         a, b = slot_a[c], slot_b[c]
@@ -355,53 +360,55 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
             ln = lower[c, 3 * d] * n0 + lower[c, 3 * d + 1] * n1 + lower[c, 3 * d + 2] * n2
             for e in range(3):
                 block[b, 3 * d + e] += alpha * ln * nrm[c, e] + beta * lower[c, 3 * d + e]
+        ic_pairs[n_pairs, 0] = 6 * a
+        ic_pairs[n_pairs, 1] = 6 * b
+        ic_pairs[n_pairs, 2] = c
+        n_pairs += 1
+    n_bodies = 0
     for i in range(n_s):
         if in_ic[i] == 2:
             if not _invert_block(block, i, block_inv):
                 return False
             in_ic[i] = 1
+        if in_ic[i]:
+            ic_bodies[n_bodies] = i
+            n_bodies += 1
+    ic_count[0] = n_pairs
+    ic_count[1] = n_bodies
     return True
 
 
 @njit(cache=True)
-def _precondition(r, z, inv_diag, n_s, use_ic, in_ic, block_inv, lower, active, n_active,
-                  slot_a, slot_b, slot_wall):
+def _precondition(r, z, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies, ic_count):
     """z = P^-1 r: Jacobi on every coupled DOF, then, when ``use_ic``, the block
-    incomplete Cholesky of the translations (_factor_translations) over it."""
+    incomplete Cholesky of the translations over it, as _factor_translations listed it."""
     for k in range(r.shape[0]):
         z[k] = r[k] * inv_diag[k]
     if not use_ic:
         return
-    for i in range(n_s):
-        if in_ic[i]:
-            for d in range(3):
-                z[6 * i + d] = r[6 * i + d]
-    # forward: y = L^-1 r, in slot order
-    for q in range(n_active):
-        c = active[q]
-        a, b = slot_a[c], slot_b[c]
-        if slot_wall[c] or in_ic[a] == 0 or in_ic[b] == 0:
-            continue
-        ia, ib = 6 * a, 6 * b
+    n_pairs, n_bodies = ic_count[0], ic_count[1]
+    for q in range(n_bodies):
+        k = 6 * ic_bodies[q]
+        for d in range(3):
+            z[k + d] = r[k + d]
+    # forward: y = L^-1 r, in elimination order
+    for q in range(n_pairs):
+        ia, ib, c = ic_pairs[q, 0], ic_pairs[q, 1], ic_pairs[q, 2]
         y0, y1, y2 = z[ia], z[ia + 1], z[ia + 2]
         for d in range(3):
             z[ib + d] -= (lower[c, 3 * d] * y0 + lower[c, 3 * d + 1] * y1
                           + lower[c, 3 * d + 2] * y2)
     # y = D^-1 y
-    for i in range(n_s):
-        if in_ic[i]:
-            k = 6 * i
-            y0, y1, y2 = z[k], z[k + 1], z[k + 2]
-            for d in range(3):
-                z[k + d] = block_inv[i, 3 * d] * y0 + block_inv[i, 3 * d + 1] * y1 \
-                    + block_inv[i, 3 * d + 2] * y2
-    # backward: x = L^-T y, in reverse slot order
-    for q in range(n_active - 1, -1, -1):
-        c = active[q]
-        a, b = slot_a[c], slot_b[c]
-        if slot_wall[c] or in_ic[a] == 0 or in_ic[b] == 0:
-            continue
-        ia, ib = 6 * a, 6 * b
+    for q in range(n_bodies):
+        i = ic_bodies[q]
+        k = 6 * i
+        y0, y1, y2 = z[k], z[k + 1], z[k + 2]
+        for d in range(3):
+            z[k + d] = block_inv[i, 3 * d] * y0 + block_inv[i, 3 * d + 1] * y1 \
+                + block_inv[i, 3 * d + 2] * y2
+    # backward: x = L^-T y, in reverse order
+    for q in range(n_pairs - 1, -1, -1):
+        ia, ib, c = ic_pairs[q, 0], ic_pairs[q, 1], ic_pairs[q, 2]
         x0, x1, x2 = z[ib], z[ib + 1], z[ib + 2]
         for d in range(3):
             z[ia + d] -= lower[c, d] * x0 + lower[c, 3 + d] * x1 + lower[c, 6 + d] * x2
@@ -413,9 +420,9 @@ CG_FASTMATH = {"reassoc", "contract"}
 
 
 @njit(cache=True, fastmath=CG_FASTMATH)
-def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, in_ic, block_inv, lower,
-                   active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb, b_eff,
-                   cs_eff, tol, r, z, p, ap):
+def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, block_inv, lower, ic_pairs,
+                   ic_bodies, ic_count, active, n_active, slot_a, slot_b, slot_wall, w_kind,
+                   nrm, la, lb, b_eff, cs_eff, tol, r, z, p, ap):
     """Preconditioned CG for (M + h C) u = rhs over the coupled DOFs (those with
     inv_diag > 0), u warm-started there (the others are solved already); the
     preconditioner is _precondition's. Returns the number of iterations, or -1 without
@@ -430,8 +437,7 @@ def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, in_ic, block_inv,
         rk = (rhs[k] - ap[k]) if inv_diag[k] > 0.0 else 0.0
         r[k] = rk
         rmax = max(rmax, abs(rk))
-    _precondition(r, z, inv_diag, n_s, use_ic, in_ic, block_inv, lower, active, n_active,
-                  slot_a, slot_b, slot_wall)
+    _precondition(r, z, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies, ic_count)
     rz = 0.0
     for k in range(n):
         p[k] = z[k]  # zero off the coupled DOFs: the search lives on them
@@ -459,8 +465,8 @@ def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, in_ic, block_inv,
         it += 1
         if rmax <= tol:
             break
-        _precondition(r, z, inv_diag, n_s, use_ic, in_ic, block_inv, lower, active,
-                      n_active, slot_a, slot_b, slot_wall)
+        _precondition(r, z, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies,
+                      ic_count)
         rz_new = 0.0
         for k in range(n):
             rz_new += r[k] * z[k]
@@ -728,6 +734,9 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     ic_block = np.zeros((n_s, 9))
     ic_block_inv = np.zeros((n_s, 9))
     ic_lower = np.zeros((n_slots, 9))
+    ic_pairs = np.zeros((n_slots, 3), dtype=np.int64)
+    ic_bodies = np.zeros(n_s, dtype=np.int64)
+    ic_count = np.zeros(2, dtype=np.int64)
     inv_diag = np.ones(n_dof)
     wrel = np.zeros((n_slots, 3))
     active = np.empty(n_slots, dtype=np.int64)
@@ -1158,7 +1167,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     use_ic = _factor_translations(h_v, n_s, mass, free, is_coupled, active,
                                                   n_active, slot_a, slot_b, slot_wall, nrm,
                                                   b_eff, cs_eff, in_ic, ic_block,
-                                                  ic_block_inv, ic_lower)
+                                                  ic_block_inv, ic_lower, ic_pairs,
+                                                  ic_bodies, ic_count)
                     ic_good = use_ic
                     ic_step = counters[0]
                     ic_epoch += 1
@@ -1168,10 +1178,11 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         ic_stamp[c] = ic_epoch
                         ic_b[c] = b_eff[c]
                         ic_cs[c] = cs_eff[c]
-            iterations = _solve_coupled(u, rhs, h_v, n_s, mass_dof, inv_diag, use_ic, in_ic,
-                                        ic_block_inv, ic_lower, active, n_active, slot_a,
-                                        slot_b, slot_wall, w_kind, nrm, la, lb, b_eff,
-                                        cs_eff, tol, cg_r, cg_z, cg_p, cg_ap)
+            iterations = _solve_coupled(u, rhs, h_v, n_s, mass_dof, inv_diag, use_ic,
+                                        ic_block_inv, ic_lower, ic_pairs, ic_bodies,
+                                        ic_count, active, n_active, slot_a, slot_b,
+                                        slot_wall, w_kind, nrm, la, lb, b_eff, cs_eff, tol,
+                                        cg_r, cg_z, cg_p, cg_ap)
             if iterations < 0:
                 return SOLVER_FAILED
             if not use_ic:
