@@ -186,6 +186,32 @@ def _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_k
 
 
 @njit(cache=True)
+def _normal_dashpots(u, y, n_plain, plain_dof, plain_n, plain_hb):
+    """y += h C u over the contacts with a normal dashpot alone between two spheres or
+    a sphere and a prescribed wall, as the solve's setup packed them: the DOFs of a and
+    b (-1 for a wall) in plain_dof (n, 2), the normal, and h times the dashpot; returns
+    u.(h C u) over them. The sums of _dashpots' normal branch, without the slots'
+    look-ups."""
+    quad = 0.0
+    for q in range(n_plain):
+        ia, ib = plain_dof[q, 0], plain_dof[q, 1]
+        n0, n1, n2 = plain_n[q, 0], plain_n[q, 1], plain_n[q, 2]
+        wn = u[ia] * n0 + u[ia + 1] * n1 + u[ia + 2] * n2
+        if ib >= 0:
+            wn -= u[ib] * n0 + u[ib + 1] * n1 + u[ib + 2] * n2
+        s = plain_hb[q] * wn
+        quad += s * wn
+        y[ia] += s * n0
+        y[ia + 1] += s * n1
+        y[ia + 2] += s * n2
+        if ib >= 0:
+            y[ib] -= s * n0
+            y[ib + 1] -= s * n1
+            y[ib + 2] -= s * n2
+    return quad
+
+
+@njit(cache=True)
 def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
               b_eff, cs_eff):
     """y += h C u, the contact dashpots' part of (M + h C) u; returns u.(h C u).
@@ -422,7 +448,8 @@ CG_FASTMATH = {"reassoc", "contract"}
 @njit(cache=True, fastmath=CG_FASTMATH)
 def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, block_inv, lower, ic_pairs,
                    ic_bodies, ic_count, active, n_active, slot_a, slot_b, slot_wall, w_kind,
-                   nrm, la, lb, b_eff, cs_eff, tol, r, z, p, ap):
+                   nrm, la, lb, b_eff, cs_eff, tol, r, z, p, ap, n_plain, plain_dof, plain_n,
+                   plain_hb, general, n_general):
     """Preconditioned CG for (M + h C) u = rhs over the coupled DOFs (those with
     inv_diag > 0), u warm-started there (the others are solved already); the
     preconditioner is _precondition's. Returns the number of iterations, or -1 without
@@ -430,8 +457,10 @@ def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, block_inv, lower,
     n = u.shape[0]
     for k in range(n):
         ap[k] = mass_dof[k] * u[k]
-    _dashpots(u, ap, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm, la,
-              lb, b_eff, cs_eff)
+    _normal_dashpots(u, ap, n_plain, plain_dof, plain_n, plain_hb)
+    if n_general:
+        _dashpots(u, ap, h, n_s, general, n_general, slot_a, slot_b, slot_wall, w_kind, nrm,
+                  la, lb, b_eff, cs_eff)
     rmax = 0.0
     for k in range(n):
         rk = (rhs[k] - ap[k]) if inv_diag[k] > 0.0 else 0.0
@@ -451,8 +480,10 @@ def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, block_inv, lower,
             apk = mass_dof[k] * p[k]
             ap[k] = apk
             pap += apk * p[k]
-        pap += _dashpots(p, ap, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
-                         nrm, la, lb, b_eff, cs_eff)
+        pap += _normal_dashpots(p, ap, n_plain, plain_dof, plain_n, plain_hb)
+        if n_general:
+            pap += _dashpots(p, ap, h, n_s, general, n_general, slot_a, slot_b, slot_wall,
+                             w_kind, nrm, la, lb, b_eff, cs_eff)
         if pap <= 0.0:
             return -1
         alpha = rz / pap
@@ -716,6 +747,11 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     cg_p = np.empty(n_dof)
     cg_ap = np.empty(n_dof)
     is_coupled = np.zeros(n_dof, dtype=np.int64)
+    # the solve's dashpots: the plain normal ones packed, the others by slot
+    plain_dof = np.zeros((n_slots, 2), dtype=np.int64)
+    plain_n = np.zeros((n_slots, 3))
+    plain_hb = np.zeros(n_slots)
+    general = np.empty(n_slots, dtype=np.int64)
     in_ic = np.zeros(n_s, dtype=np.int64)
     prefer_ic = False
     since_probe = 0
@@ -1050,6 +1086,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 is_coupled[k] = 0
             # the contacts and dashpots of the last factorization, unchanged?
             ic_same = ic_step >= 0 and n_active == ic_n
+            n_plain = 0
+            n_general = 0
             for q in range(n_active):
                 c = active[q]
                 st = trial_state[c]
@@ -1137,6 +1175,15 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 # its mass alone on the diagonal and is solved at once
                 if bc == 0.0 and cs == 0.0:
                     continue
+                if cs == 0.0 and not loaded:
+                    plain_dof[n_plain, 0] = ia
+                    plain_dof[n_plain, 1] = -1 if wall else ib
+                    plain_n[n_plain, 0], plain_n[n_plain, 1], plain_n[n_plain, 2] = n0, n1, n2
+                    plain_hb[n_plain] = h_v * bc
+                    n_plain += 1
+                else:
+                    general[n_general] = c
+                    n_general += 1
                 spin = 1 if cs > 0.0 else 0
                 for d in range(3):
                     is_coupled[ia + d] = 1
@@ -1182,7 +1229,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                                         ic_block_inv, ic_lower, ic_pairs, ic_bodies,
                                         ic_count, active, n_active, slot_a, slot_b,
                                         slot_wall, w_kind, nrm, la, lb, b_eff, cs_eff, tol,
-                                        cg_r, cg_z, cg_p, cg_ap)
+                                        cg_r, cg_z, cg_p, cg_ap, n_plain, plain_dof,
+                                        plain_n, plain_hb, general, n_general)
             if iterations < 0:
                 return SOLVER_FAILED
             if not use_ic:
