@@ -60,14 +60,15 @@ assumptions:
     (cs = 0, as in YADE ViscElMat scenes that give the normal damping only): the
     creep fit's cn scaled the same way (2/7 x 3.6e4 N s/m) would lock every
     sticking contact (0.1 mm/s under 1 N) and makes the velocity solve ~25x dearer
-    (measured: 390 against 16 us per step); sliding dissipates the tangential
+    (measured: 336 against 13 us per step, docs/dem.md); sliding dissipates the tangential
     motion instead. Packed fruit touch and rub, so friction now matters.
   packing: >-
     the cells are 0.1 % narrower than the fruit, so neighbours press lightly on each
     other (59 um, 0.03 N at the pair's kn, half the fruit's; 30 um on the side
     walls), as fruit packed to a box's size do;
     with no overlap at all the neighbours touch at zero force, where the contact
-    states flip from step to step and a step costs 3x more (51 against 16 us)
+    states flip from step to step and a step costs 1.4x more (17.5 against 12.8 us,
+    two velocity solves per step instead of one)
   time_step: >-
     one step per sample of the excitation (1/1024 s), so that the table moves as
     sampled; the scheme is stable at any step, and the tangential spring's

@@ -16,17 +16,18 @@ of blowing up. The system is symmetric positive definite. The DOFs no dashpot
 touches (the spins when no contact has a tangential dashpot, free-flying bodies)
 have their mass alone on the diagonal and are solved directly; the coupled rest
 matrix-free by conjugate gradients, warm-started from an extrapolated velocity and
-preconditioned by Jacobi, or, where that would take more than two iterations
-(fruits of different materials), by a block incomplete Cholesky of the translations
-(:func:`_factor_translations`). Clipped normal forces (the dashpot never pulls) and
+preconditioned by Jacobi, or, where that would take more than one iteration, by a
+block incomplete Cholesky of the translations (:func:`_factor_translations`, kept for
+the steps whose contacts are the same). Clipped normal forces (the dashpot never pulls) and
 Coulomb sliding are found by re-solving with the contact states the solution implies.
 
 Contact slots are dense: one per sphere pair (i < j) and one per sphere–wall
 pair, so history (shear force, flow, second KV element) lives in fixed arrays.
 That is O(n^2) in memory, right for the tens of fruits of a box. The contact loop
 visits a candidate list (:func:`_candidates`, a Verlet list with a skin), not
-every slot, and each law's backward-Euler chain coefficients for the call's dt
-are computed once (:func:`_chain`). Both change the cost, not the result
+every slot, skips the slots that stay apart beyond any step's reach ("dormant"
+in :func:`advance`), and each law's backward-Euler chain coefficients for the call's
+dt are computed once (:func:`_chain`). These change the cost, not the result
 (docs/dem.md, "Cost of a step").
 """
 
