@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from peachcal.dem.builders import box_walls
 from peachcal.dem.contact import STEPS_PER_EXCITATION, Material, auto_dt, combine, series
 from peachcal.dem.run import Simulation
 from peachcal.dem.scene import Scene, Wall
@@ -256,7 +257,6 @@ def _approaching_scene():
     """Fruits that close gaps while the contact loop would let their slots sleep: one
     sliding at a side wall, two sliding at each other, one dropped beside a side wall
     (gravity along z, fixed walls, no tangential terms)."""
-    from peachcal.dem.builders import box_walls
     fruit = Material(kn=1044.0, cn=38750.0, mu=0.512, density=1032.0)
     size = (0.4, 0.12)
     positions = [[0.30, 0.03, R], [0.06, 0.09, R], [0.20, 0.09, R], [0.36, 0.09, R + 0.02]]
@@ -284,6 +284,6 @@ def test_dormant_slots_wake_before_their_gap_closes():
     assert np.max(np.abs(a[:, :n_pos] - b[:, :n_pos])) < 1e-9 * R
     assert np.max(np.abs(a[:, n_pos:] - b[:, n_pos:])) < 1e-6 * np.max(np.abs(a[:, n_pos:]))
     # every fruit met its wall or neighbour, and the dropped one landed
-    peak, impacts = one.contact_totals()
+    _, impacts = one.contact_totals()
     _, impacts_many = many.contact_totals()
     assert np.array_equal(impacts, impacts_many) and np.sum(impacts) >= 5
