@@ -1403,15 +1403,17 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             s0 = shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2
             tan_wall = 0.0
             if st == STICK:
-                wt2 = 0.0
-                for d in range(3):
-                    wt = wrel[c, d] - wn * nrm[c, d]
-                    wt2 += wt * wt
-                    if prescribed:
-                        tan_wall += (shear[c, d] - cs * wt) * vwall[c, d]
-                    shear[c, d] -= ks * dt * wt
-                d_c += cs * wt2 * dt
-                scheme -= 0.5 * ks * dt * dt * wt2
+                # (no tangential spring or dashpot: the shear stays zero, nothing to do)
+                if ks != 0.0 or cs != 0.0:
+                    wt2 = 0.0
+                    for d in range(3):
+                        wt = wrel[c, d] - wn * nrm[c, d]
+                        wt2 += wt * wt
+                        if prescribed:
+                            tan_wall += (shear[c, d] - cs * wt) * vwall[c, d]
+                        shear[c, d] -= ks * dt * wt
+                    d_c += cs * wt2 * dt
+                    scheme -= 0.5 * ks * dt * dt * wt2
             elif st == SLIP:
                 slide = 0.0
                 for d in range(3):
