@@ -46,10 +46,10 @@ def synthetic_result(index, rng):
                            "row": np.tile(np.arange(per_layer) // COLUMNS + 1, LAYERS),
                            "col": np.tile(np.arange(per_layer) % COLUMNS + 1, LAYERS),
                            "position": np.tile(np.arange(1, per_layer + 1), LAYERS),
-                           "diameter": rng.normal(0.06, 0.003, n),
-                           "kn": rng.lognormal(np.log(1044.0), 0.1, n),
-                           "cn": rng.lognormal(np.log(38750.0), 0.1, n),
-                           "c_flow": np.zeros(n),
+                           "diameter_m": rng.normal(0.06, 0.003, n),
+                           "kn_N_m": rng.lognormal(np.log(1044.0), 0.1, n),
+                           "cn_N_s_m": rng.lognormal(np.log(38750.0), 0.1, n),
+                           "c_flow_N_s_m": np.zeros(n),
                            "below": np.r_[-np.ones(per_layer, int), np.arange(per_layer)]})
     seed = int(rng.integers(2**32))
     return {"replicate": index, "seed": seed,

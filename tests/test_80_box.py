@@ -13,6 +13,7 @@ import pandas as pd
 import pytest
 
 from peachcal.box.build import build_box
+from peachcal.box.observable import retardation_times
 from peachcal.box.run import run_box
 from peachcal.box.scene import load_scene
 from peachcal.box.validate import validate
@@ -87,6 +88,14 @@ def test_static_limit_is_load_over_k(tmp_path, params, scene_file):
         got = frame[frame.pct == pct].deformation_mm.to_numpy() / 1e3
         np.testing.assert_allclose(got, expected, rtol=1e-4)
     assert (frame.permanent_mm == 0).all()
+    # fruits.csv carries its units in the names; a folder of the older names still reads
+    fruits = pd.read_csv(tmp_path / "fruits.csv")
+    assert list(fruits.columns) == ["layer", "row", "col", "position", "diameter_m", "kn_N_m",
+                                    "cn_N_s_m", "c_flow_N_s_m", "below"]
+    tau = retardation_times(tmp_path, params)
+    fruits.rename(columns={"kn_N_m": "kn", "cn_N_s_m": "cn"}).to_csv(tmp_path / "fruits.csv")
+    assert retardation_times(tmp_path, params) == tau
+    assert tau[1] == pytest.approx(fruits.cn_N_s_m[0] / fruits.kn_N_m[0])
 
 
 def test_symmetric_layout_gives_symmetric_deformations(tmp_path, params, scene_file):
@@ -180,7 +189,7 @@ def _fake_run(folder, values, permanent=0.0):
     folder.mkdir()
     pd.DataFrame(rows).to_csv(folder / "deformations.csv", index=False)
     # a Kelvin-Voigt contact of the paper's retardation time (37.1 s) on every fruit
-    pd.DataFrame({"kn": [1044.0] * len(values), "cn": [38750.0] * len(values)}).to_csv(
+    pd.DataFrame({"kn_N_m": [1044.0] * len(values), "cn_N_s_m": [38750.0] * len(values)}).to_csv(
         folder / "fruits.csv", index=False)
 
 

@@ -155,7 +155,7 @@ def test_truck_run_writes_damage_per_fruit_contact_and_episode(truck_run):
     # the bruise model by hand: per impact, b x the fruit's share of its energy
     bottom = episodes[episodes.impact & (episodes.other == "bottom")
                       & (episodes.fruit_id == 1)]
-    kn = pd.read_csv(folder / "fruits.csv").kn.iloc[0]
+    kn = pd.read_csv(folder / "fruits.csv").kn_N_m.iloc[0]
     share = (1 / kn) / (1 / kn + 1 / 9840.0)
     energy = share * bottom.dissipated_J.to_numpy()
     expected = np.sum(np.where(energy > 1e-4, 1e5 * energy, 0.0))

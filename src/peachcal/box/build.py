@@ -41,7 +41,13 @@ class FruitTable:
     below: np.ndarray
 
     def frame(self):
-        return pd.DataFrame({k: v for k, v in asdict(self).items()})
+        """The table as fruits.csv holds it: the units in the column names."""
+        return pd.DataFrame({FRUIT_COLUMNS.get(k, k): v for k, v in asdict(self).items()})
+
+
+#: fruits.csv's names of the FruitTable's fields that carry a unit
+FRUIT_COLUMNS = {"diameter": "diameter_m", "kn": "kn_N_m", "cn": "cn_N_s_m",
+                 "c_flow": "c_flow_N_s_m"}
 
 
 def _dem_inputs(params):

@@ -22,7 +22,10 @@ def retardation_times(run_dir, params):
     """Slowest retardation time [s] per fruit id of a run (fruits.csv; a second KV
     element from params counts as well)."""
     fruits = pd.read_csv(Path(run_dir) / "fruits.csv")
-    tau = fruits.cn.to_numpy() / fruits.kn.to_numpy()
+    # run folders before 0.1's units in the names wrote kn and cn
+    kn = fruits["kn_N_m" if "kn_N_m" in fruits else "kn"].to_numpy(float)
+    cn = fruits["cn_N_s_m" if "cn_N_s_m" in fruits else "cn"].to_numpy(float)
+    tau = cn / kn
     dem = as_params(params).dem
     if dem is not None and dem.value("kn2") > 0:
         tau = np.maximum(tau, dem.value("cn2") / dem.value("kn2"))
