@@ -937,7 +937,6 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         if apart[c] == 1.0:
                             dormant[c] = -dl + wall_travel[b]
                         continue
-                dormant[c] = -math.inf
                 for d in range(3):
                     nrm[c, d] = w_normal[b, d]
                     vwall[c, d] = wvel[b, d]
@@ -966,13 +965,13 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         continue
                 dist = math.sqrt(dist2)
                 dl = radius[a] + radius[b] - dist
-                dormant[c] = -math.inf
                 if dist > 0.0:
                     inv_dist = 1.0 / dist
                     for d in range(3):
                         nrm[c, d] = (pos[a, d] - pos[b, d]) * inv_dist
                 la[c] = radius[a] - 0.5 * dl
                 lb[c] = radius[b] - 0.5 * dl
+            dormant[c] = -math.inf  # looked at: not dormant (unless found apart below)
             delta[c] = dl
             rmin = radius[a] if slot_wall[c] else min(radius[a], radius[b])
             if apart[c] == 0.0 and -dl > IMPACT_GAP_SHARE * rmin:
