@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from peachcal.box.build import build_box
+from peachcal.box.build import build_box, settled_box
 from peachcal.box.run import run_box
 from peachcal.box.scene import load_scene
 from peachcal.dem.run import Simulation
@@ -96,11 +96,7 @@ def main():
     print("          deformations at the end: " + ", ".join(
         f"{pct} {v['min_mm']:.3f}-{v['max_mm']:.3f} mm" for pct, v in final.items()))
     # the same settled state for both engines, then a common window of vibration
-    settle_scene, table = build_box(config, params, vibrating=False)
-    settle = Simulation(settle_scene)
-    settle.run_until(config.settle)
-    scene, _ = build_box(config, params, vibrating=True)
-    scene.positions = settle.packed.pos.copy()
+    scene, table = settled_box(config, params)
     n_lower = int(np.sum(table.layer == 1))
     window = 2.0 if args.quick else 10.0
     ours = Simulation(scene)
@@ -114,7 +110,7 @@ def main():
           f"{ledger['work_in_J']:.4g} J, dissipated {ledger['dissipated_J']:.4g} J, scheme "
           f"{ledger['scheme_J']:.4g} J, change {ledger['change_J']:.4g} J, balance "
           f"{ledger['balance_rel']:.2e} of the work")
-    per_fruit_cost(config, params, settle.packed.pos, window, ours.wall_time / ours.steps)
+    per_fruit_cost(config, params, scene.positions, window, ours.wall_time / ours.steps)
     if args.no_yade or yade_executable() is None:
         print("no YADE run" if args.no_yade else "yade not installed: no peer figures")
         return

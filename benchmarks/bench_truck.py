@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from peachcal.box.build import build_box
+from peachcal.box.build import settled_box
 from peachcal.box.run import run_box
 from peachcal.box.scene import load_scene
 from peachcal.dem.run import Simulation
@@ -75,11 +75,7 @@ def main():
               f"layer {k} {v['impacts_mean']:.0f} impacts/fruit, damage index "
               f"{v['damage_index_mean']:.2f}" for k, v in damage["by_layer"].items()))
     # contacts per step and the cost of a step from the settled state, and YADE there
-    settle_scene, _ = build_box(config, params, seed=1, vibrating=False)
-    settle = Simulation(settle_scene, dt=config.dt)
-    settle.run_until(config.settle)
-    scene, _ = build_box(config, params, seed=1, vibrating=True)
-    scene.positions = settle.packed.pos.copy()
+    scene, _ = settled_box(config, params, seed=1, dt=config.dt)
     window = 1.0 if args.quick else 4.0
     ours = Simulation(scene, dt=config.dt)
     contacts = []

@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from peachcal.box.build import build_box
+from peachcal.box.build import settled_box
 from peachcal.box.scene import load_scene
 from peachcal.dem import kernels
 from peachcal.dem.run import Simulation
@@ -113,11 +113,7 @@ def test_fruits_of_different_materials_take_few_iterations():
     params = calibrated_population(rng_seed=3, cv=0.3)
     config = replace(load_scene(shipped_data_dir() / "scenes" / "pinto2018.yaml"),
                      material="per-fruit", columns=3, rows=2)
-    settle_scene, _ = build_box(config, params, seed=1, vibrating=False)
-    settle = Simulation(settle_scene)
-    settle.run_until(5.0)
-    scene, _ = build_box(config, params, seed=1, vibrating=True)
-    scene.positions = settle.packed.pos.copy()
+    scene, _ = settled_box(config, params, seed=1, settle=5.0)
     sim = Simulation(scene)
     sim.run_until(2.0)
     _, iterations, passes = sim.packed.counters

@@ -11,13 +11,14 @@ import pandas as pd
 from peachcal.box.scene import psd_profile, read_acceleration_trace
 from peachcal.dem.builders import box_walls
 from peachcal.dem.contact import Material
+from peachcal.dem.run import Simulation
 from peachcal.dem.scene import Scene
 from peachcal.errors import InputError
 from peachcal.params import as_params
 from peachcal.transport.synthesis import ExcitationStream, default_sample_rate
 from peachcal.units import G0
 
-__all__ = ["CLEARANCE", "PCTS", "FruitTable", "build_box", "excitation_stream"]
+__all__ = ["CLEARANCE", "PCTS", "FruitTable", "build_box", "excitation_stream", "settled_box"]
 
 PCTS = ("PCT1", "PCT2", "PCT3")
 #: clearance around each fruit in its cell, as a share of the largest diameter
@@ -165,4 +166,18 @@ def build_box(config, params, seed=0, vibrating=True):
     table = FruitTable(layer=layer, row=row, col=col, position=position, diameter=diameters,
                        kn=np.array([f.kn for f in fruits]), cn=np.array([f.cn for f in fruits]),
                        c_flow=np.array([f.c_flow for f in fruits]), below=below)
+    return scene, table
+
+
+def settled_box(config, params, seed=0, dt=None, settle=None):
+    """The vibrating scene with its fruits where ``settle`` [s] of settling under gravity
+    left them (default: the scene's settling time; ``dt`` the step, default the
+    automatic one), and the fruit table: a common start for comparing engines, steps
+    and solvers over a window of vibration. Only the positions are handed over (a box
+    run, box.run.run_box, hands over the whole state)."""
+    settle_scene, table = build_box(config, params, seed, vibrating=False)
+    settling = Simulation(settle_scene, dt=dt)
+    settling.run_until(config.settle if settle is None else settle)
+    scene, _ = build_box(config, params, seed, vibrating=True)
+    scene.positions = settling.packed.pos.copy()
     return scene, table
