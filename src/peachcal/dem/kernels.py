@@ -37,6 +37,12 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+#: the helpers of advance allocate nothing, so they are compiled without the runtime's
+#: reference counts (numba's ``_nrt`` option; one that allocated would not compile):
+#: with them, every call made an atomic increment and decrement per array argument,
+#: about 130 a step and 17 % of the paper box's step (docs/dem.md, "Cost of a step")
+HELPER = {"cache": True, "_nrt": False}
+
 (OK, NONFINITE, EXCESSIVE_OVERLAP, SOLVER_FAILED, STEP_TOO_LARGE, STREAM_ENDED,
  EVENTS_FULL) = range(7)
 
@@ -79,7 +85,7 @@ REACH_SLACK = 1e-9
 SKIN_SHARE = 0.15
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _table(tab_t, tab_v, tab_n, j, t, column):
     """Linear interpolation in table j of padded tables, held at its ends."""
     n = tab_n[j]
@@ -100,7 +106,7 @@ def _table(tab_t, tab_v, tab_n, j, t, column):
     return tab_v[j, lo, column] * (1.0 - f) + tab_v[j, hi, column] * f
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def wall_displacements(t, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t, w_tab_v,
                        w_tab_n, w_s, out):
     """Displacement of every wall from its reference point at time t [m], into out (nw, 3)."""
@@ -139,7 +145,7 @@ def wall_displacements(t, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t, w_t
                 out[j, d] = w_s[j] * w_normal[j, d]
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def stream_end(w_kind, w_freq, w_tab_t, w_tab_n):
     """The last time [s] every STREAM wall's window covers (inf without one)."""
     end = math.inf
@@ -149,7 +155,7 @@ def stream_end(w_kind, w_freq, w_tab_t, w_tab_n):
     return end
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm, la,
                         lb, vwall, out):
     """out[c] = velocity of body a relative to body b at each active contact c, from the
@@ -186,7 +192,7 @@ def _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_k
         out[c, 2] = w2 - (r0 * nrm[c, 1] - r1 * nrm[c, 0])
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _normal_dashpots(u, y, n_plain, plain_dof, plain_n, plain_hb):
     """y += h C u over the contacts with a normal dashpot alone between two spheres or
     a sphere and a prescribed wall, as the solve's setup packed them: the DOFs of a and
@@ -212,7 +218,7 @@ def _normal_dashpots(u, y, n_plain, plain_dof, plain_n, plain_hb):
     return quad
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
               b_eff, cs_eff):
     """y += h C u, the contact dashpots' part of (M + h C) u; returns u.(h C u).
@@ -295,7 +301,7 @@ def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
     return quad
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _invert_block(block, i, out):
     """out[i] = block[i]^-1 for the symmetric 3x3 blocks stored row-major in rows of 9;
     False when block[i] is not positive definite."""
@@ -317,7 +323,7 @@ def _invert_block(block, i, out):
     return True
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_a, slot_b,
                          slot_wall, nrm, b_eff, cs_eff, in_ic, block, block_inv, lower,
                          ic_pairs, ic_bodies, ic_count):
@@ -405,7 +411,7 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
     return True
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _precondition(r, z, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies, ic_count):
     """z = P^-1 r: Jacobi on every coupled DOF, then, when ``use_ic``, the block
     incomplete Cholesky of the translations over it, as _factor_translations listed it."""
@@ -446,7 +452,7 @@ def _precondition(r, z, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies,
 CG_FASTMATH = {"reassoc", "contract"}
 
 
-@njit(cache=True, fastmath=CG_FASTMATH)
+@njit(**HELPER, fastmath=CG_FASTMATH)
 def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, block_inv, lower, ic_pairs,
                    ic_bodies, ic_count, active, n_active, slot_a, slot_b, slot_wall, w_kind,
                    nrm, la, lb, b_eff, cs_eff, tol, r, z, p, ap, n_plain, plain_dof, plain_n,
@@ -513,7 +519,7 @@ def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, block_inv, lower,
 INV_K_INST, C_INST, C_KV2, INV_DEN, B_CHAIN, KV2_GAIN, FLOW_STEP = range(7)
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def episode_row(c, t, episode, dissipated, row):
     """Slot c's contact episode ended at time t [s] as a row of events (EV_* columns),
     into ``row`` (7,); dem.run.Simulation.episodes ends the open ones with it too."""
@@ -526,7 +532,7 @@ def episode_row(c, t, episode, dissipated, row):
     row[EV_SPEED] = episode[c, EP_SPEED]
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _lose(c, t, apart, episode, dissipated, events, n_events):
     """Slot c's gap opened at time t [s] (it was touching): its contact episode ends (a
     row of events) and its next touch is an impact."""
@@ -565,7 +571,7 @@ def _chain(laws, dt):
     return out
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _kinetic_potential(vel, angvel, pos, mass, inertia, gravity, w_kind, w_mass, w_normal,
                        w_s, w_sdot):
     """Kinetic and gravitational potential energy of spheres and loaded walls [J]."""
@@ -584,7 +590,7 @@ def _kinetic_potential(vel, angvel, pos, mass, inertia, gravity, w_kind, w_mass,
     return kinetic, potential
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _kv2_energy(laws, slot_law, delta2):
     """Energy of the second KV elements' springs over all slots [J]."""
     e = 0.0
@@ -595,7 +601,7 @@ def _kv2_energy(laws, slot_law, delta2):
     return e
 
 
-@njit(cache=True)
+@njit(**HELPER)
 def _candidates(n_candidates, built, candidates, skin, dt, accel_scale, vmax, pos, pos_ref,
                 wdisp, wdisp_ref, radius, slot_a, slot_b, slot_wall, w_point, w_normal, state,
                 delta2):
