@@ -70,14 +70,14 @@ def _preconditioner(n_s, pairs, walls, seed):
                                       block, block_inv, lower, ic_pairs, ic_bodies, ic_count)
     assert ok
     inv_diag = np.ones(n_dof)
-    translations = np.array([6 * i + d for i in range(n_s) for d in range(3)])
+    translations = np.arange(3 * n_s)  # the DOFs are laid out translations first
     p_inv = np.zeros((3 * n_s, 3 * n_s))
     z = np.zeros(n_dof)
     for col, k in enumerate(translations):
         r = np.zeros(n_dof)
         r[k] = 1.0
-        kernels._precondition(r, z, inv_diag, True, block_inv, lower, ic_pairs, ic_bodies,
-                              ic_count)
+        kernels._precondition(r, z, n_dof, inv_diag, True, block_inv, lower, ic_pairs,
+                              ic_bodies, ic_count)
         p_inv[:, col] = z[translations]
     a_tt = _translational_matrix(n_s, mass, slot_a, slot_b, slot_wall, nrm, b_eff, cs_eff)
     return p_inv, a_tt

@@ -160,18 +160,20 @@ def _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_k
                         lb, vwall, out):
     """out[c] = velocity of body a relative to body b at each active contact c, from the
     DOF vector u and the walls' prescribed velocities vwall[c]."""
+    spin0 = u.shape[0] - 3 * n_s  # the DOF layout: see advance
     for q in range(n_active):
         c = active[q]
         a, b = slot_a[c], slot_b[c]
-        ia = 6 * a
+        ia = 3 * a
+        ra = spin0 + 3 * a
         # rotational part: (l_a w_a + l_b w_b) x n
-        r0 = la[c] * u[ia + 3]
-        r1 = la[c] * u[ia + 4]
-        r2 = la[c] * u[ia + 5]
+        r0 = la[c] * u[ra]
+        r1 = la[c] * u[ra + 1]
+        r2 = la[c] * u[ra + 2]
         w0, w1, w2 = u[ia], u[ia + 1], u[ia + 2]
         if slot_wall[c]:
             if w_kind[b] == LOADED:
-                s_dot = u[6 * n_s + b]
+                s_dot = u[3 * n_s + b]
                 w0 -= s_dot * nrm[c, 0]
                 w1 -= s_dot * nrm[c, 1]
                 w2 -= s_dot * nrm[c, 2]
@@ -180,13 +182,14 @@ def _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_k
                 w1 -= vwall[c, 1]
                 w2 -= vwall[c, 2]
         else:
-            ib = 6 * b
+            ib = 3 * b
+            rb = spin0 + 3 * b
             w0 -= u[ib]
             w1 -= u[ib + 1]
             w2 -= u[ib + 2]
-            r0 += lb[c] * u[ib + 3]
-            r1 += lb[c] * u[ib + 4]
-            r2 += lb[c] * u[ib + 5]
+            r0 += lb[c] * u[rb]
+            r1 += lb[c] * u[rb + 1]
+            r2 += lb[c] * u[rb + 2]
         out[c, 0] = w0 - (r1 * nrm[c, 2] - r2 * nrm[c, 1])
         out[c, 1] = w1 - (r2 * nrm[c, 0] - r0 * nrm[c, 2])
         out[c, 2] = w2 - (r0 * nrm[c, 1] - r1 * nrm[c, 0])
@@ -224,13 +227,16 @@ def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
     """y += h C u, the contact dashpots' part of (M + h C) u; returns u.(h C u).
     The walls' prescribed velocities are excluded (they are in the right-hand side)."""
     quad = 0.0
+    spin0 = u.shape[0] - 3 * n_s
     for q in range(n_active):
         c = active[q]
         if b_eff[c] == 0.0 and cs_eff[c] == 0.0:
             continue
         a, b = slot_a[c], slot_b[c]
-        ia = 6 * a
-        ib = 6 * b
+        ia = 3 * a
+        ib = 3 * b
+        ra = spin0 + 3 * a
+        rb = spin0 + 3 * b
         n0, n1, n2 = nrm[c, 0], nrm[c, 1], nrm[c, 2]
         wall = slot_wall[c]
         loaded = wall and w_kind[b] == LOADED
@@ -239,7 +245,7 @@ def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
             # n nor feel a force along n, so only the translations enter
             wn = u[ia] * n0 + u[ia + 1] * n1 + u[ia + 2] * n2
             if loaded:
-                wn -= u[6 * n_s + b] * (n0 * n0 + n1 * n1 + n2 * n2)
+                wn -= u[3 * n_s + b] * (n0 * n0 + n1 * n1 + n2 * n2)
             elif not wall:
                 wn -= u[ib] * n0 + u[ib + 1] * n1 + u[ib + 2] * n2
             s = h * b_eff[c] * wn
@@ -248,19 +254,19 @@ def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
             y[ia + 1] += s * n1
             y[ia + 2] += s * n2
             if loaded:
-                y[6 * n_s + b] -= s * (n0 * n0 + n1 * n1 + n2 * n2)
+                y[3 * n_s + b] -= s * (n0 * n0 + n1 * n1 + n2 * n2)
             elif not wall:
                 y[ib] -= s * n0
                 y[ib + 1] -= s * n1
                 y[ib + 2] -= s * n2
             continue
         # relative velocity of a to b at the contact point
-        r0 = la[c] * u[ia + 3]
-        r1 = la[c] * u[ia + 4]
-        r2 = la[c] * u[ia + 5]
+        r0 = la[c] * u[ra]
+        r1 = la[c] * u[ra + 1]
+        r2 = la[c] * u[ra + 2]
         w0, w1, w2 = u[ia], u[ia + 1], u[ia + 2]
         if loaded:
-            s_dot = u[6 * n_s + b]
+            s_dot = u[3 * n_s + b]
             w0 -= s_dot * n0
             w1 -= s_dot * n1
             w2 -= s_dot * n2
@@ -268,9 +274,9 @@ def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
             w0 -= u[ib]
             w1 -= u[ib + 1]
             w2 -= u[ib + 2]
-            r0 += lb[c] * u[ib + 3]
-            r1 += lb[c] * u[ib + 4]
-            r2 += lb[c] * u[ib + 5]
+            r0 += lb[c] * u[rb]
+            r1 += lb[c] * u[rb + 1]
+            r2 += lb[c] * u[rb + 2]
         w0 -= r1 * n2 - r2 * n1
         w1 -= r2 * n0 - r0 * n2
         w2 -= r0 * n1 - r1 * n0
@@ -286,18 +292,18 @@ def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
         y[ia] -= h * f0
         y[ia + 1] -= h * f1
         y[ia + 2] -= h * f2
-        y[ia + 3] += h * la[c] * t0
-        y[ia + 4] += h * la[c] * t1
-        y[ia + 5] += h * la[c] * t2
+        y[ra] += h * la[c] * t0
+        y[ra + 1] += h * la[c] * t1
+        y[ra + 2] += h * la[c] * t2
         if loaded:
-            y[6 * n_s + b] += h * (f0 * n0 + f1 * n1 + f2 * n2)
+            y[3 * n_s + b] += h * (f0 * n0 + f1 * n1 + f2 * n2)
         elif not wall:
             y[ib] += h * f0
             y[ib + 1] += h * f1
             y[ib + 2] += h * f2
-            y[ib + 3] += h * lb[c] * t0
-            y[ib + 4] += h * lb[c] * t1
-            y[ib + 5] += h * lb[c] * t2
+            y[rb] += h * lb[c] * t0
+            y[rb + 1] += h * lb[c] * t1
+            y[rb + 2] += h * lb[c] * t2
     return quad
 
 
@@ -335,12 +341,12 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
     most one body of a higher index, as in the columns of a box (eliminating a body then
     makes no fill): CG ends in one iteration whatever the materials; elsewhere (cycles,
     a body under two others) approximate and still symmetric positive definite. The
-    factor is listed for _precondition: the eliminated pairs in order as rows (6 a,
-    6 b, slot) of ic_pairs, the bodies in it in ic_bodies, their numbers in ic_count.
+    factor is listed for _precondition: the eliminated pairs in order as rows (3 a,
+    3 b, slot) of ic_pairs, the bodies in it in ic_bodies, their numbers in ic_count.
     Returns False when a pivot block is not positive definite (the caller uses Jacobi
     alone)."""
     for i in range(n_s):
-        k = 6 * i
+        k = 3 * i
         ok = (is_coupled[k] == 1 and is_coupled[k + 1] == 1 and is_coupled[k + 2] == 1
               and free[k] == 1.0 and free[k + 1] == 1.0 and free[k + 2] == 1.0)
         in_ic[i] = 2 if ok else 0  # 2: in, block not inverted yet; 1: inverted
@@ -393,8 +399,8 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
             ln = lower[c, 3 * d] * n0 + lower[c, 3 * d + 1] * n1 + lower[c, 3 * d + 2] * n2
             for e in range(3):
                 block[b, 3 * d + e] += alpha * ln * nrm[c, e] + beta * lower[c, 3 * d + e]
-        ic_pairs[n_pairs, 0] = 6 * a
-        ic_pairs[n_pairs, 1] = 6 * b
+        ic_pairs[n_pairs, 0] = 3 * a
+        ic_pairs[n_pairs, 1] = 3 * b
         ic_pairs[n_pairs, 2] = c
         n_pairs += 1
     n_bodies = 0
@@ -412,16 +418,18 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
 
 
 @njit(**HELPER)
-def _precondition(r, z, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies, ic_count):
-    """z = P^-1 r: Jacobi on every coupled DOF, then, when ``use_ic``, the block
-    incomplete Cholesky of the translations over it, as _factor_translations listed it."""
-    for k in range(r.shape[0]):
+def _precondition(r, z, n_cg, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies,
+                  ic_count):
+    """z = P^-1 r over the solve's first n_cg DOFs: Jacobi on every coupled DOF, then,
+    when ``use_ic``, the block incomplete Cholesky of the translations over it, as
+    _factor_translations listed it."""
+    for k in range(n_cg):
         z[k] = r[k] * inv_diag[k]
     if not use_ic:
         return
     n_pairs, n_bodies = ic_count[0], ic_count[1]
     for q in range(n_bodies):
-        k = 6 * ic_bodies[q]
+        k = 3 * ic_bodies[q]
         for d in range(3):
             z[k + d] = r[k + d]
     # forward: y = L^-1 r, in elimination order
@@ -434,7 +442,7 @@ def _precondition(r, z, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies,
     # y = D^-1 y
     for q in range(n_bodies):
         i = ic_bodies[q]
-        k = 6 * i
+        k = 3 * i
         y0, y1, y2 = z[k], z[k + 1], z[k + 2]
         for d in range(3):
             z[k + d] = block_inv[i, 3 * d] * y0 + block_inv[i, 3 * d + 1] * y1 \
@@ -453,15 +461,16 @@ CG_FASTMATH = {"reassoc", "contract"}
 
 
 @njit(**HELPER, fastmath=CG_FASTMATH)
-def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, block_inv, lower, ic_pairs,
-                   ic_bodies, ic_count, active, n_active, slot_a, slot_b, slot_wall, w_kind,
-                   nrm, la, lb, b_eff, cs_eff, tol, r, z, p, ap, n_plain, plain_dof, plain_n,
-                   plain_hb, general, n_general):
+def _solve_coupled(u, rhs, h, n_s, n_cg, mass_dof, inv_diag, use_ic, block_inv, lower,
+                   ic_pairs, ic_bodies, ic_count, active, n_active, slot_a, slot_b, slot_wall,
+                   w_kind, nrm, la, lb, b_eff, cs_eff, tol, r, z, p, ap, n_plain, plain_dof,
+                   plain_n, plain_hb, general, n_general):
     """Preconditioned CG for (M + h C) u = rhs over the coupled DOFs (those with
     inv_diag > 0), u warm-started there (the others are solved already); the
-    preconditioner is _precondition's. Returns the number of iterations, or -1 without
-    convergence."""
-    n = u.shape[0]
+    preconditioner is _precondition's. The coupled DOFs lie in the first n_cg (the
+    spins only when a tangential dashpot couples one: advance's DOF layout). Returns
+    the number of iterations, or -1 without convergence."""
+    n = n_cg
     for k in range(n):
         ap[k] = mass_dof[k] * u[k]
     _normal_dashpots(u, ap, n_plain, plain_dof, plain_n, plain_hb)
@@ -473,7 +482,8 @@ def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, block_inv, lower,
         rk = (rhs[k] - ap[k]) if inv_diag[k] > 0.0 else 0.0
         r[k] = rk
         rmax = max(rmax, abs(rk))
-    _precondition(r, z, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies, ic_count)
+    _precondition(r, z, n, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies,
+                  ic_count)
     rz = 0.0
     for k in range(n):
         p[k] = z[k]  # zero off the coupled DOFs: the search lives on them
@@ -503,7 +513,7 @@ def _solve_coupled(u, rhs, h, n_s, mass_dof, inv_diag, use_ic, block_inv, lower,
         it += 1
         if rmax <= tol:
             break
-        _precondition(r, z, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies,
+        _precondition(r, z, n, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_bodies,
                       ic_count)
         rz_new = 0.0
         for k in range(n):
@@ -698,6 +708,11 @@ N_ENERGY = 8
 def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     """Advance the scene ``n_steps`` steps of ``dt`` [s] in place.
 
+    The degrees of freedom (DOFs) are laid out as the translations of the bodies (3 n),
+    the loaded walls' motions along their normals (nw, one per wall) and the bodies'
+    spins (3 n): body i's translation d is DOF 3 i + d, wall j's is 3 n + j, body i's
+    spin d is 3 n + nw + 3 i + d. The spins come last so that the solve's vectors stop
+    before them when no tangential dashpot couples a spin.
     bodies (Bodies): pos, vel, angvel (n, 3); radius, mass, inertia (n,); free (6 n + nw,)
     1 for a free DOF, 0 for a blocked one (held at zero velocity); ext_force (n, 3)
     constant loads [N].
@@ -709,7 +724,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     slots (Slots): a, b, wall; their state, shear force (ns, 3) [N] on a, second-element
     overlap delta2, flow dflow [m] and last normal force fprev [N].
     clock (Clock): time (2,) current time and the last step [s]; gravity (3,) [m/s^2];
-    u_prev (6 n + nw,) the DOF velocities one step back (warm start); energy (N_ENERGY,)
+    u_prev (6 n + nw,) the DOF velocities one step back (warm start only); energy (N_ENERGY,)
     the energy record (E_* indices; all zero: the ledger starts at the next step);
     counters (3,) steps done, CG iterations and velocity solves (state passes), in total.
     damage (Damage): per slot, dissipated [J] and apart (1.0 when apart, 0.0 when
@@ -729,6 +744,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     n_s = pos.shape[0]
     n_w = w_point.shape[0]
     n_dof = 6 * n_s + n_w
+    spin0 = 3 * n_s + n_w  # the first spin DOF
     n_slots = slot_a.shape[0]
     slot_law = np.empty(n_slots, dtype=np.int64)
     for c in range(n_slots):
@@ -740,10 +756,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     mass_dof = np.empty(n_dof)
     for i in range(n_s):
         for d in range(3):
-            mass_dof[6 * i + d] = mass[i]
-            mass_dof[6 * i + 3 + d] = inertia[i]
+            mass_dof[3 * i + d] = mass[i]
+            mass_dof[spin0 + 3 * i + d] = inertia[i]
     for j in range(n_w):
-        mass_dof[6 * n_s + j] = w_mass[j] if w_kind[j] == LOADED else 1.0
+        mass_dof[3 * n_s + j] = w_mass[j] if w_kind[j] == LOADED else 1.0
 
     inv_mass = 1.0 / mass_dof
     u = np.empty(n_dof)
@@ -1059,10 +1075,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         # warm start: the velocity extrapolated from the last two steps
         for i in range(n_s):
             for d in range(3):
-                u[6 * i + d] = vel[i, d]
-                u[6 * i + 3 + d] = angvel[i, d]
+                u[3 * i + d] = vel[i, d]
+                u[spin0 + 3 * i + d] = angvel[i, d]
         for j in range(n_w):
-            u[6 * n_s + j] = w_sdot[j] if w_kind[j] == LOADED else 0.0
+            u[3 * n_s + j] = w_sdot[j] if w_kind[j] == LOADED else 0.0
         for k in range(n_dof):
             v_now = u[k]
             u[k] = (2.0 * v_now - u_prev[k]) * free[k]
@@ -1079,13 +1095,13 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 diag[k] = mass_dof[k]
             for i in range(n_s):
                 for d in range(3):
-                    rhs[6 * i + d] += h_v * (mass[i] * gravity[d] + ext_force[i, d])
+                    rhs[3 * i + d] += h_v * (mass[i] * gravity[d] + ext_force[i, d])
             for j in range(n_w):
                 if w_kind[j] == LOADED:
                     load = _table(w_tab_t, w_tab_v, w_tab_n, j, t1, 0)
                     g_n = (gravity[0] * w_normal[j, 0] + gravity[1] * w_normal[j, 1]
                            + gravity[2] * w_normal[j, 2])
-                    rhs[6 * n_s + j] += h_v * (load + w_mass[j] * g_n)
+                    rhs[3 * n_s + j] += h_v * (load + w_mass[j] * g_n)
             # per contact: its dashpots for the solve, its explicit force onto the
             # right-hand side, its part of the Jacobi diagonal, and the DOFs it couples
             for k in range(n_dof):
@@ -1094,6 +1110,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             ic_same = ic_step >= 0 and n_active == ic_n
             n_plain = 0
             n_general = 0
+            n_cg = spin0  # the solve's DOFs: the spins join when a dashpot couples one
             for q in range(n_active):
                 c = active[q]
                 st = trial_state[c]
@@ -1106,8 +1123,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         ic_same = False
                     continue
                 a, b = slot_a[c], slot_b[c]
-                ia = 6 * a
-                ib = 6 * b
+                ia = 3 * a
+                ib = 3 * b
+                ra = spin0 + 3 * a
+                rb = spin0 + 3 * b
                 wall = slot_wall[c]
                 loaded = wall and w_kind[b] == LOADED
                 stick = st == STICK and not speculative[c]
@@ -1141,7 +1160,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 rhs[ia + 1] += h_v * g1
                 rhs[ia + 2] += h_v * g2
                 if loaded:
-                    rhs[6 * n_s + b] -= h_v * (g0 * n0 + g1 * n1 + g2 * n2)
+                    rhs[3 * n_s + b] -= h_v * (g0 * n0 + g1 * n1 + g2 * n2)
                 elif not wall:
                     rhs[ib] -= h_v * g0
                     rhs[ib + 1] -= h_v * g1
@@ -1151,13 +1170,13 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     q0 = n1 * e2 - n2 * e1
                     q1 = n2 * e0 - n0 * e2
                     q2 = n0 * e1 - n1 * e0
-                    rhs[ia + 3] -= h_v * la[c] * q0
-                    rhs[ia + 4] -= h_v * la[c] * q1
-                    rhs[ia + 5] -= h_v * la[c] * q2
+                    rhs[ra] -= h_v * la[c] * q0
+                    rhs[ra + 1] -= h_v * la[c] * q1
+                    rhs[ra + 2] -= h_v * la[c] * q2
                     if not wall:
-                        rhs[ib + 3] -= h_v * lb[c] * q0
-                        rhs[ib + 4] -= h_v * lb[c] * q1
-                        rhs[ib + 5] -= h_v * lb[c] * q2
+                        rhs[rb] -= h_v * lb[c] * q0
+                        rhs[rb + 1] -= h_v * lb[c] * q1
+                        rhs[rb + 2] -= h_v * lb[c] * q2
                 # Jacobi preconditioner: the diagonal of dt C
                 if cs == 0.0:
                     for d in range(3):
@@ -1171,12 +1190,12 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         tr = h_v * (bc * n2d + cs * (1.0 - n2d))
                         rot = h_v * cs * (1.0 - n2d)
                         diag[ia + d] += tr
-                        diag[ia + 3 + d] += rot * la[c] ** 2
+                        diag[ra + d] += rot * la[c] ** 2
                         if not wall:
                             diag[ib + d] += tr
-                            diag[ib + 3 + d] += rot * lb[c] ** 2
+                            diag[rb + d] += rot * lb[c] ** 2
                 if loaded:
-                    diag[6 * n_s + b] += h_v * bc
+                    diag[3 * n_s + b] += h_v * bc
                 # the DOFs a dashpot of this solve couples; every other free DOF has
                 # its mass alone on the diagonal and is solved at once
                 if bc == 0.0 and cs == 0.0:
@@ -1191,15 +1210,17 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     general[n_general] = c
                     n_general += 1
                 spin = 1 if cs > 0.0 else 0
+                if spin:
+                    n_cg = n_dof
                 for d in range(3):
                     is_coupled[ia + d] = 1
-                    is_coupled[ia + 3 + d] |= spin
+                    is_coupled[ra + d] |= spin
                 if loaded:
-                    is_coupled[6 * n_s + b] = 1
+                    is_coupled[3 * n_s + b] = 1
                 elif not wall:
                     for d in range(3):
                         is_coupled[ib + d] = 1
-                        is_coupled[ib + 3 + d] |= spin
+                        is_coupled[rb + d] |= spin
             # branch-free (it vectorises): a blocked DOF is held at zero, a coupled
             # one keeps its warm start for the CG, the others are solved here
             for k in range(n_dof):
@@ -1231,7 +1252,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         ic_stamp[c] = ic_epoch
                         ic_b[c] = b_eff[c]
                         ic_cs[c] = cs_eff[c]
-            iterations = _solve_coupled(u, rhs, h_v, n_s, mass_dof, inv_diag, use_ic,
+            iterations = _solve_coupled(u, rhs, h_v, n_s, n_cg, mass_dof, inv_diag, use_ic,
                                         ic_block_inv, ic_lower, ic_pairs, ic_bodies,
                                         ic_count, active, n_active, slot_a, slot_b,
                                         slot_wall, w_kind, nrm, la, lb, b_eff, cs_eff, tol,
@@ -1313,8 +1334,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         m0, m1, m2 = 0.0, 0.0, 0.0
         if n_w > 0:
             if w_kind[0] == LOADED:
-                m0, m1, m2 = (dt * u[6 * n_s] * w_normal[0, 0], dt * u[6 * n_s] * w_normal[0, 1],
-                              dt * u[6 * n_s] * w_normal[0, 2])
+                m0, m1, m2 = (dt * u[3 * n_s] * w_normal[0, 0], dt * u[3 * n_s] * w_normal[0, 1],
+                              dt * u[3 * n_s] * w_normal[0, 2])
             else:
                 m0, m1, m2 = (wdisp1[0, 0] - wdisp0[0, 0], wdisp1[0, 1] - wdisp0[0, 1],
                               wdisp1[0, 2] - wdisp0[0, 2])
@@ -1323,17 +1344,17 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         for i in range(n_s):
             move2 = 0.0
             for d in range(3):
-                v = u[6 * i + d]
+                v = u[3 * i + d]
                 work += dt * ext_force[i, d] * v
                 vel[i, d] = v
-                angvel[i, d] = u[6 * i + 3 + d]
+                angvel[i, d] = u[spin0 + 3 * i + d]
                 pos[i, d] += dt * v
                 move2 += (dt * v) ** 2
             if not math.isfinite(move2):
                 return NONFINITE
             if move2 > (MAX_MOVE_SHARE * radius[i]) ** 2:
                 return STEP_TOO_LARGE
-            e0, e1, e2 = dt * u[6 * i] - m0, dt * u[6 * i + 1] - m1, dt * u[6 * i + 2] - m2
+            e0, e1, e2 = dt * u[3 * i] - m0, dt * u[3 * i + 1] - m1, dt * u[3 * i + 2] - m2
             travel2 = max(travel2, e0 * e0 + e1 * e1 + e2 * e2)
             s0, s1, s2 = max(s0, abs(e0)), max(s1, abs(e1)), max(s2, abs(e2))
         travel_axis[0] += s0
@@ -1342,7 +1363,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         s0, s1, s2 = 0.0, 0.0, 0.0
         for j in range(n_w):
             if w_kind[j] == LOADED:
-                w_sdot[j] = u[6 * n_s + j]
+                w_sdot[j] = u[3 * n_s + j]
                 work += dt * _table(w_tab_t, w_tab_v, w_tab_n, j, t1, 0) * w_sdot[j]
                 w_s[j] += dt * w_sdot[j]
                 s_move = dt * w_sdot[j]
@@ -1376,8 +1397,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     a, b = slot_a[c], slot_b[c]
                     closing = 0.0
                     for d in range(3):
-                        v_b = vwall[c, d] if slot_wall[c] else u_prev[6 * b + d]
-                        closing -= (u_prev[6 * a + d] - v_b) * nrm[c, d]
+                        v_b = vwall[c, d] if slot_wall[c] else u_prev[3 * b + d]
+                        closing -= (u_prev[3 * a + d] - v_b) * nrm[c, d]
                     episode[c, EP_START] = t0
                     episode[c, EP_PEAK] = fn
                     episode[c, EP_ENERGY] = dissipated[c]

@@ -170,8 +170,9 @@ class PackedScene:
         self.radius = scene.radii.copy()
         self.mass = scene.masses
         self.inertia = 0.4 * self.mass * self.radius**2
-        self.free = np.zeros(6 * n + nw)
-        self.free[: 6 * n] = (~scene.blocked).reshape(-1).astype(float)
+        # the DOFs as kernels.advance lays them out: translations, loaded walls, spins
+        free = (~scene.blocked).astype(float)
+        self.free = np.concatenate([free[:, :3].ravel(), np.zeros(nw), free[:, 3:].ravel()])
         self.ext_force = scene.loads.copy()
         self.gravity = np.asarray(scene.gravity, dtype=float)
         self.w_point = np.array([w.point for w in scene.walls], float).reshape(nw, 3)
@@ -200,7 +201,7 @@ class PackedScene:
         self.w_sdot = np.zeros(nw)
         for j, w in enumerate(scene.walls):
             if w.kind == "loaded":
-                self.free[6 * n + j] = 1.0
+                self.free[3 * n + j] = 1.0
 
         n_mat = len(scene.materials)
         laws, index = [], np.zeros((n_mat, n_mat), np.int64)
@@ -224,8 +225,7 @@ class PackedScene:
         self.delta2 = np.zeros(ns)
         self.dflow = np.zeros(ns)
         self.fprev = np.zeros(ns)
-        self.u_prev = np.zeros(6 * n + nw)
-        self.u_prev[: 6 * n] = np.column_stack([self.vel, self.angvel]).reshape(-1)
+        self.u_prev = np.concatenate([self.vel.ravel(), np.zeros(nw), self.angvel.ravel()])
         self.time = np.zeros(2)  # time [s], last step [s]
         # energies after the last call and the ledger since its start (kernels.E_*)
         self.energy = np.zeros(kernels.N_ENERGY)
@@ -296,7 +296,9 @@ class PackedScene:
         """Set the evolving arrays in place. An ``energy`` of another length (the four
         entries of older checkpoints, or a reset to np.zeros(4)) restarts the energy
         ledger at the next step; a state without the damage record starts it afresh.
-        Ended episodes not yet drained are dropped (Simulation keeps the drained)."""
+        Ended episodes not yet drained are dropped (Simulation keeps the drained).
+        ``u_prev`` is only the solve's warm start: one written in an older DOF layout
+        (spins interleaved) costs a few CG iterations, not accuracy."""
         for name in self.STATE_FIELDS:
             if name in self.DAMAGE_FIELDS and name not in arrays:
                 continue
