@@ -1222,10 +1222,11 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         is_coupled[ib + d] = 1
                         is_coupled[rb + d] |= spin
             # branch-free (it vectorises): a blocked DOF is held at zero, a coupled
-            # one keeps its warm start for the CG, the others are solved here
+            # one keeps its warm start for the CG (inv_diag marks it: 1/diag below),
+            # the others are solved here
             for k in range(n_dof):
                 cf = free[k] * is_coupled[k]
-                inv_diag[k] = cf / diag[k]
+                inv_diag[k] = cf
                 u[k] = free[k] * (u[k] if cf > 0.0 else rhs[k] * inv_mass[k])
             # the block incomplete Cholesky: used while Jacobi alone would take more
             # than IC_WORTH iterations (tried again every probe_every steps), made
@@ -1252,6 +1253,14 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         ic_stamp[c] = ic_epoch
                         ic_b[c] = b_eff[c]
                         ic_cs[c] = cs_eff[c]
+            # the Jacobi part, 1/diag, where the factorization leaves it a DOF (the
+            # factorization's translations keep the mark: _precondition overwrites them)
+            for i in range(n_s):
+                if not (use_ic and in_ic[i] == 1):
+                    for k in range(3 * i, 3 * i + 3):
+                        inv_diag[k] /= diag[k]
+            for k in range(3 * n_s, n_cg):
+                inv_diag[k] /= diag[k]
             iterations = _solve_coupled(u, rhs, h_v, n_s, n_cg, mass_dof, inv_diag, use_ic,
                                         ic_block_inv, ic_lower, ic_pairs, ic_bodies,
                                         ic_count, active, n_active, slot_a, slot_b,
