@@ -622,7 +622,8 @@ def _candidates(n_candidates, built, candidates, skin, dt, accel_scale, vmax, po
     body or wall since the build, twice, plus the reach of one step stays below the skin:
     its gap then stays beyond the reach, which is exactly when the full loop skips it, so
     the list changes the cost and never the result. Rebuilt otherwise, or when built[0]
-    is 0. ``vmax``: the largest speed of a body or wall [m/s]."""
+    is 0; built[1] counts the builds. ``vmax``: the largest speed of a body or wall
+    [m/s]."""
     n_s, n_w, n_slots = pos.shape[0], wdisp.shape[0], slot_a.shape[0]
     # the reach of one step, as in the contact loop, with a margin for round-off
     reach = 4.0 * dt * vmax + 2.0 * dt * dt * accel_scale + 1e-9 * skin
@@ -672,6 +673,7 @@ def _candidates(n_candidates, built, candidates, skin, dt, accel_scale, vmax, po
         candidates[n] = c
         n += 1
     built[0] = 0 if everything else 1
+    built[1] += 1
     return n
 
 
@@ -838,7 +840,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     f_used = np.zeros((n_slots, 3))  # tangential force the solve applied
     candidates = np.empty(n_slots, dtype=np.int64)
     n_candidates = 0
-    built = np.zeros(1, dtype=np.int64)  # the list is built on the first step
+    built = np.zeros(2, dtype=np.int64)  # the list is built on the first step
     pos_ref = np.zeros((n_s, 3))
     wdisp_ref = np.zeros((n_w, 3))
     skin = SKIN_SHARE * np.min(radius) if n_s > 0 else 0.0
@@ -849,6 +851,15 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     # wall: a pair's gap closes by no more than twice the largest move of a body or
     # wall, a wall's gap by no more than the moves along its normal, axis by axis
     dormant = np.full(n_slots, -math.inf)
+    # the candidates not dormant, in their order (what the contact loop visits), made
+    # anew when a slot falls dormant, one may wake (its key reaches the threshold: the
+    # smallest keys of the pairs and of each wall's slots tell) or the list is rebuilt
+    looked = np.empty(n_slots, dtype=np.int64)
+    n_looked = 0
+    looked_valid = False
+    looked_build = -1
+    min_pair_key = math.inf
+    min_wall_key = np.full(n_w, math.inf)
     travel = 0.0  # the sum over this call's steps of the largest move
     travel_axis = np.zeros(3)  # the same per axis, bodies' and walls' largest added
     speed_axis = np.zeros(3)  # the largest speed per axis, bodies' and walls' added
@@ -934,11 +945,32 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                                    math.sqrt(vmax2), pos, pos_ref, wdisp0, wdisp_ref, radius,
                                    slot_a, slot_b, slot_wall, w_point, w_normal, state,
                                    delta2)
-        for q_c in range(n_candidates):
-            c = candidates[q_c]
+        wake = awake >= min_pair_key
+        for j in range(n_w):
+            wake = wake or wall_awake[j] >= min_wall_key[j]
+        if wake or not looked_valid or looked_build != built[1]:
+            n_looked = 0
+            min_pair_key = math.inf
+            for j in range(n_w):
+                min_wall_key[j] = math.inf
+            for q_c in range(n_candidates):
+                c = candidates[q_c]
+                b = slot_b[c]
+                key = dormant[c]
+                if slot_wall[c]:
+                    if key > wall_awake[b]:
+                        min_wall_key[b] = min(min_wall_key[b], key)
+                        continue  # inactive, at rest and apart, beyond this step's reach
+                elif key > awake:
+                    min_pair_key = min(min_pair_key, key)
+                    continue
+                looked[n_looked] = c
+                n_looked += 1
+            looked_valid = True
+            looked_build = built[1]
+        for q_c in range(n_looked):
+            c = looked[q_c]
             a, b = slot_a[c], slot_b[c]
-            if dormant[c] > (wall_awake[b] if slot_wall[c] else awake):
-                continue  # inactive, at rest and apart, and beyond this step's reach
             if slot_wall[c]:
                 height = 0.0
                 for d in range(3):
@@ -958,6 +990,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                             _lose(c, t0, apart, episode, dissipated, events, n_events)
                         if apart[c] == 1.0:
                             dormant[c] = -dl + wall_travel[b]
+                            looked_valid = False
                         continue
                 for d in range(3):
                     nrm[c, d] = w_normal[b, d]
@@ -984,6 +1017,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         if apart[c] == 1.0:
                             dormant[c] = math.sqrt(dist2) - radius[a] - radius[b] \
                                 + 2.0 * travel
+                            looked_valid = False
                         continue
                 dist = math.sqrt(dist2)
                 dl = radius[a] + radius[b] - dist
@@ -1027,6 +1061,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     scheme += 0.5 * laws[li, KN2] * dd2 * dd2
                 if delta2[c] == 0.0 and apart[c] == 1.0:
                     dormant[c] = -dl + (wall_travel[b] if slot_wall[c] else 2.0 * travel)
+                    looked_valid = False
                 continue
             if dl > MAX_OVERLAP_SHARE * rmin:
                 return EXCESSIVE_OVERLAP
