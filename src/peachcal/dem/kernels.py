@@ -861,6 +861,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     min_pair_key = math.inf
     min_wall_key = np.full(n_w, math.inf)
     travel = 0.0  # the sum over this call's steps of the largest move
+    travel_build = 0.0  # travel when the Verlet list was built
     travel_axis = np.zeros(3)  # the same per axis, bodies' and walls' largest added
     speed_axis = np.zeros(3)  # the largest speed per axis, bodies' and walls' added
     wall_travel = np.zeros(n_w)  # travel_axis along each wall's normal
@@ -941,10 +942,17 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             if w_kind[j] == LOADED:
                 force_scale = max(force_scale, abs(_table(w_tab_t, w_tab_v, w_tab_n, j,
                                                           t1, 0)))
-        n_candidates = _candidates(n_candidates, built, candidates, skin, dt, accel_scale,
-                                   math.sqrt(vmax2), pos, pos_ref, wdisp0, wdisp_ref, radius,
-                                   slot_a, slot_b, slot_wall, w_point, w_normal, state,
-                                   delta2)
+        # the Verlet list is not looked at while the travel since its build (which
+        # bounds every move since, relative to the first wall) keeps it valid: that is
+        # _candidates' own test with a larger move
+        list_reach = 4.0 * dt * math.sqrt(vmax2) + 2.0 * dt * dt * accel_scale + 1e-9 * skin
+        if built[0] == 0 or 2.0 * (travel - travel_build) + list_reach >= skin:
+            n_candidates = _candidates(n_candidates, built, candidates, skin, dt,
+                                       accel_scale, math.sqrt(vmax2), pos, pos_ref, wdisp0,
+                                       wdisp_ref, radius, slot_a, slot_b, slot_wall, w_point,
+                                       w_normal, state, delta2)
+            if built[1] != looked_build:
+                travel_build = travel
         wake = awake >= min_pair_key
         for j in range(n_w):
             wake = wake or wall_awake[j] >= min_wall_key[j]
