@@ -764,6 +764,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         mass_dof[3 * n_s + j] = w_mass[j] if w_kind[j] == LOADED else 1.0
 
     inv_mass = 1.0 / mass_dof
+    body_load = np.zeros(n_dof)  # gravity and the constant loads on the translations [N]
+    for i in range(n_s):
+        for d in range(3):
+            body_load[3 * i + d] = mass[i] * gravity[d] + ext_force[i, d]
     u = np.empty(n_dof)
     rhs = np.empty(n_dof)
     diag = np.empty(n_dof)
@@ -1115,13 +1119,15 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             trial_state[c] = state[c]
 
         # --- velocity solve, repeated until the contact states agree ------------------
-        # warm start: the velocity extrapolated from the last two steps
-        for i in range(n_s):
-            for d in range(3):
-                u[3 * i + d] = vel[i, d]
-                u[spin0 + 3 * i + d] = angvel[i, d]
-        for j in range(n_w):
-            u[3 * n_s + j] = w_sdot[j] if w_kind[j] == LOADED else 0.0
+        # warm start: the velocity extrapolated from the last two steps (after the
+        # first step, u holds the velocities the last one wrote)
+        if step == 0:
+            for i in range(n_s):
+                for d in range(3):
+                    u[3 * i + d] = vel[i, d]
+                    u[spin0 + 3 * i + d] = angvel[i, d]
+            for j in range(n_w):
+                u[3 * n_s + j] = w_sdot[j] if w_kind[j] == LOADED else 0.0
         for k in range(n_dof):
             v_now = u[k]
             u[k] = (2.0 * v_now - u_prev[k]) * free[k]
@@ -1134,11 +1140,9 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         while True:
             passes += 1
             for k in range(n_dof):
-                rhs[k] = mass_dof[k] * u_prev[k]
+                rhs[k] = mass_dof[k] * u_prev[k] + h_v * body_load[k]
                 diag[k] = mass_dof[k]
-            for i in range(n_s):
-                for d in range(3):
-                    rhs[3 * i + d] += h_v * (mass[i] * gravity[d] + ext_force[i, d])
+                is_coupled[k] = 0
             for j in range(n_w):
                 if w_kind[j] == LOADED:
                     load = _table(w_tab_t, w_tab_v, w_tab_n, j, t1, 0)
@@ -1147,8 +1151,6 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     rhs[3 * n_s + j] += h_v * (load + w_mass[j] * g_n)
             # per contact: its dashpots for the solve, its explicit force onto the
             # right-hand side, its part of the Jacobi diagonal, and the DOFs it couples
-            for k in range(n_dof):
-                is_coupled[k] = 0
             # the contacts and dashpots of the last factorization, unchanged?
             ic_same = ic_step >= 0 and n_active == ic_n
             n_plain = 0
