@@ -5,7 +5,8 @@
 Pipeline on the shipped data (fit-creep on all specimens, fit-friction,
 calibrate-dem), then simulate-box on data/scenes/pinto2018.yaml: prints the wall
 time (target <= 10 s on one core), steps, dt, simulated seconds per wall second and
-the cost of a step [us]; then the cost of a step over a window with one material and
+the cost of a step [us], and the CPU time of the call (the wall time of a shared
+machine includes what it gave to others); then the cost of a step over a window with one material and
 with per-fruit materials drawn from the creep population (target: no dearer).
 Against YADE 2023.02a, same scene from the same settled state, measured in this run
 on one thread: its throughput at the paper's dt (8e-6 s), at a stable dt
@@ -73,7 +74,9 @@ def main():
     if args.quick:
         config.snapshots = [600.0]
     with tempfile.TemporaryDirectory() as tmp:
+        cpu_start = time.thread_time()  # the kernel runs in this thread
         summary = run_box(params, config, Path(tmp) / "run")
+        cpu = time.thread_time() - cpu_start
         # the energy ledger of the whole vibration: it restarts at the hand-over from
         # settling, and the last checkpoint holds the final state
         packed = build_box(config, params, vibrating=True)[0].pack()
@@ -88,6 +91,8 @@ def main():
           f"{summary['steps']} steps, dt {summary['dt_s']:.3g} s (vibration ~{vib_steps} steps), "
           f"{rate:.0f} sim-s/s, {summary['steps'] / summary['wall_time_s']:.3g} steps/s, "
           f"{1e6 * summary['wall_time_s'] / summary['steps']:.2f} us/step")
+    print(f"          CPU time of the whole run_box call (files included; on one core, "
+          f"not counting the time this shared machine gave to others): {cpu:.1f} s")
     print(f"          energy ledger over the {vib:g} s of vibration: work in "
           f"{run_ledger['work_in_J']:.4g} J, dissipated {run_ledger['dissipated_J']:.4g} J, "
           f"scheme {run_ledger['scheme_J']:.4g} J, change {run_ledger['change_J']:.4g} J, "
