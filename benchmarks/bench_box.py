@@ -6,8 +6,9 @@ Pipeline on the shipped data (fit-creep on all specimens, fit-friction,
 calibrate-dem), then simulate-box on data/scenes/pinto2018.yaml: prints the wall
 time (target <= 10 s on one core), steps, dt, simulated seconds per wall second and
 the cost of a step [us], and the CPU time of the call (the wall time of a shared
-machine includes what it gave to others); then the cost of a step over a window with one material and
-with per-fruit materials drawn from the creep population (target: no dearer).
+machine includes what it gave to others); then the cost of a step over a window with
+one material and with per-fruit materials drawn from the creep population (target:
+no dearer).
 Against YADE 2023.02a, same scene from the same settled state, measured in this run
 on one thread: its throughput at the paper's dt (8e-6 s), at a stable dt
 (2e-6 s) and at a converged one (1e-6 s), the ratios (target >= 600x against the
