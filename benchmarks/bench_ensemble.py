@@ -2,15 +2,17 @@
 speed-up of 2 over 1 (target >= 1.7x), whether both give the same per-replicate
 numbers, and the box run's microseconds per DEM step inside a replicate.
 
-    python benchmarks/bench_ensemble.py [--replicates 16] [--vibrate 600] [--settle 60]
+    python benchmarks/bench_ensemble.py [--replicates 32] [--vibrate 600] [--settle 60]
     python benchmarks/bench_ensemble.py --memory [--counts 100,1000]
 
 The scene is the shipped paper box (24 peaches, 12 Hz, 1 mm), shortened to
 ``--settle`` s of settling and ``--vibrate`` s of vibration so that the benchmark runs
-in minutes (replicates of 1-2 s each; the cluster's start-up, ~3 s, is in both times,
-so 8 replicates measure it more than the workers: 1.65x where 16 give 1.84x, in one
-session); per-fruit materials and diameters vary (a synthetic five-specimen creep
-population, seed 3, tests/population.py's generator, calibrated here). Figures are
+in about a minute (replicates of ~1 s each). The cluster's start-up, ~3 s, is in both
+times, so a few replicates measure it more than the workers: with the kernel at
+3.2 us/step, 16 replicates gave 1.46-1.71x in one session, so the default is 32 (an
+ensemble of hundreds of 7200 s boxes sees none of it); per-fruit materials and
+diameters vary (a synthetic five-specimen creep population, seed 3,
+tests/population.py's generator, calibrated here). Figures are
 printed, never asserted. On a shared machine the 2-worker figure needs two idle cores.
 
 ``--memory`` runs no box: it feeds synthetic replicate results (the paper box's 108
@@ -52,7 +54,7 @@ def memory(counts):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--replicates", type=int, default=16)
+    parser.add_argument("--replicates", type=int, default=32)
     parser.add_argument("--vibrate", type=float, default=600.0, help="vibration [s]")
     parser.add_argument("--settle", type=float, default=60.0, help="settling [s]")
     parser.add_argument("--memory", action="store_true",
