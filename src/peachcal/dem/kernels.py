@@ -1254,18 +1254,19 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 else:
                     general[n_general] = c
                     n_general += 1
-                spin = 1 if cs > 0.0 else 0
-                if spin:
-                    n_cg = n_dof
                 for d in range(3):
                     is_coupled[ia + d] = 1
-                    is_coupled[ra + d] |= spin
                 if loaded:
                     is_coupled[3 * n_s + b] = 1
                 elif not wall:
                     for d in range(3):
                         is_coupled[ib + d] = 1
-                        is_coupled[rb + d] |= spin
+                if cs > 0.0:  # a tangential dashpot couples the spins too
+                    n_cg = n_dof
+                    for d in range(3):
+                        is_coupled[ra + d] = 1
+                        if not wall:
+                            is_coupled[rb + d] = 1
             # branch-free (it vectorises): a blocked DOF is held at zero, a coupled
             # one keeps its warm start for the CG (inv_diag marks it: 1/diag below),
             # the others are solved here
