@@ -16,6 +16,7 @@ from peachcal.dem.contact import Material, combine
 from peachcal.dem.run import Simulation
 from peachcal.dem.scene import Scene, Wall
 from peachcal.dem.yade import run_yade, yade_executable
+from tests.packed import R, packed_box
 
 # skipped on a machine without YADE, but never in CI (.ci/run installs it): there a
 # missing yade fails the cross-checks instead of hiding them
@@ -23,7 +24,6 @@ pytestmark = [pytest.mark.yade,
               pytest.mark.skipif(yade_executable() is None and not os.environ.get("CI"),
                                  reason="yade not installed (apt-get install -y yade)")]
 
-R = 0.05911 / 2
 FRUIT = Material(kn=1044.0, cn=38750.0, ks=522.0, cs=0.0, mu=0.512, density=1032.0)
 WOOD = Material(kn=9840.0, cn=0.0, ks=0.0, cs=0.0, mu=0.837, density=514.18)
 
@@ -94,23 +94,6 @@ def test_stacked_pair_on_a_vibrating_plate_matches_yade():
     _compare(scene, 2e-6, [0.5, 1.0, 2.0, 3.0])
 
 
-def _packed_box(amplitude, ks_share, layers=2):
-    """2 x 2 x ``layers`` peaches packed in a box 0.1 % narrower than they are (the
-    truck scene's snug fit), on a table shaking at 12 Hz; ks = ks_share kn, no
-    tangential dashpot."""
-    from peachcal.dem.builders import box_walls
-
-    fruit = Material(kn=1044.0, cn=38750.0, ks=ks_share * 1044.0, mu=0.512, density=1032.0)
-    wood = Material(kn=9840.0, ks=ks_share * 9840.0, mu=0.837, density=514.18)
-    pitch = 2 * R * (1 - 1e-3)
-    positions = [((i + 0.5) * pitch, (j + 0.5) * pitch, R + 2 * R * k)
-                 for k in range(layers) for j in range(2) for i in range(2)]
-    walls = box_walls((2 * pitch, 2 * pitch), material=1, kind="sine",
-                      amplitude=(0, 0, amplitude), frequency=12.0)
-    return Scene(materials=[fruit, wood], positions=positions, radii=R, sphere_material=0,
-                 walls=walls)
-
-
 def _compare_packed(scene, times, dt):
     """Largest |overlap difference| and |position difference| over the contacts and
     spheres, as shares of the largest overlap, at peachcal's ``dt``; and the impacts."""
@@ -134,7 +117,7 @@ TRUCK_DT = 1 / 1024  # the truck scene's step (data/scenes/truck_d4169.yaml)
 def test_packed_box_with_friction_matches_yade_at_the_truck_step():
     """Packed, rubbing neighbours and walls (ks = 2/7 kn, Coulomb at the measured mu),
     0.58 g: no lift-off."""
-    overlap, position, _ = _compare_packed(_packed_box(1e-3, 2 / 7), [0.5, 1.0, 2.0],
+    overlap, position, _ = _compare_packed(packed_box(1e-3, 2 / 7), [0.5, 1.0, 2.0],
                                            TRUCK_DT)
     assert overlap < 0.01 and position < 0.01, (overlap, position)
 
@@ -142,7 +125,7 @@ def test_packed_box_with_friction_matches_yade_at_the_truck_step():
 def test_packed_box_lifting_off_and_landing_matches_yade_at_the_truck_step():
     """1.55 g: the fruits lift off the bottom and land every period (impacts), without
     tangential forces."""
-    overlap, position, impacts = _compare_packed(_packed_box(2.6e-3, 0.0),
+    overlap, position, impacts = _compare_packed(packed_box(2.6e-3, 0.0),
                                                  [0.5, 1.0, 1.5, 2.0], TRUCK_DT)
     assert impacts >= 4 * 2 * 12  # every bottom fruit, every period
     assert overlap < 0.01 and position < 0.01, (overlap, position)
@@ -152,7 +135,7 @@ def test_packed_layer_with_friction_lifting_off_matches_yade_at_the_truck_step()
     """One packed layer rubbing on the walls and each other (ks = 2/7 kn), 1.55 g: the
     fruits lift off and land every period. (Two layers with friction on the walls do
     not agree at this step: docs/damage.md, "Accuracy with friction".)"""
-    overlap, position, impacts = _compare_packed(_packed_box(2.6e-3, 2 / 7, layers=1),
+    overlap, position, impacts = _compare_packed(packed_box(2.6e-3, 2 / 7, layers=1),
                                                  [0.5, 1.0, 1.5, 2.0], TRUCK_DT)
     assert impacts >= 4 * 24
     assert overlap < 0.01 and position < 0.01, (overlap, position)
