@@ -819,6 +819,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     speculative = np.zeros(n_slots, dtype=np.bool_)
     flips = np.zeros(n_slots, dtype=np.int64)
     wvel = np.zeros((n_w, 3))
+    wvel_last = np.zeros((n_w, 3))  # the walls' velocities over the last step
+    wdisp_back = np.zeros((n_w, 3))
     accel_scale = math.sqrt(gravity[0] ** 2 + gravity[1] ** 2 + gravity[2] ** 2)
     for i in range(n_s):
         accel_scale = max(accel_scale, math.sqrt(ext_force[i, 0] ** 2 + ext_force[i, 1] ** 2
@@ -901,6 +903,24 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     wdisp0[j, d] = wdisp1[j, d]
         wall_displacements(t1, w_kind, w_normal, w_amp, w_freq, w_phase, w_tab_t, w_tab_v,
                            w_tab_n, w_s, wdisp1)
+
+        # the walls' velocities over the last step (for the landings' booking): kept
+        # from it, or on a call's first step taken from the motion (none before the
+        # first step: the current ones)
+        if step > 0:
+            for j in range(n_w):
+                for d in range(3):
+                    wvel_last[j, d] = wvel[j, d]
+        elif time[1] > 0.0:
+            wall_displacements(t0 - time[1], w_kind, w_normal, w_amp, w_freq, w_phase,
+                               w_tab_t, w_tab_v, w_tab_n, w_s, wdisp_back)
+            for j in range(n_w):
+                for d in range(3):
+                    wvel_last[j, d] = (wdisp0[j, d] - wdisp_back[j, d]) / time[1]
+        else:
+            for j in range(n_w):
+                for d in range(3):
+                    wvel_last[j, d] = (wdisp1[j, d] - wdisp0[j, d]) / dt
 
         # --- contacts: geometry and the explicit parts of their forces ---------------
         vmax2 = 0.0  # the largest speed of a body or wall, squared
@@ -1517,6 +1537,25 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     shear[c, d] = 0.0
                 if ks > 0.0:
                     d_c += 0.5 * s0 / ks  # a clipped contact drops its shear spring
+            # a landing: the kinetic energy that the step's dashpot force takes from the
+            # change of the contact's relative normal velocity, 1/2 h f_d (w+ - w), is in
+            # the scheme's 1/2 |du|^2_M (backward Euler stops it in one step); it is the
+            # dashpot's, so the contact books it (docs/damage.md). It vanishes as the
+            # step resolves the motion (w+ - w = O(dt))
+            if st != CLIPPED and b_full[c] > 0.0:
+                a, b = slot_a[c], slot_b[c]
+                w_start = 0.0  # the relative normal velocity at the step's start
+                for d in range(3):
+                    if not slot_wall[c]:
+                        v_b = u_prev[3 * b + d]
+                    elif w_kind[b] == LOADED:
+                        v_b = u_prev[3 * n_s + b] * w_normal[b, d]
+                    else:
+                        v_b = wvel_last[b, d]
+                    w_start += (u_prev[3 * a + d] - v_b) * nrm[c, d]
+                landing = -0.5 * h_v * b_full[c] * wn * (wn - w_start)
+                d_c += landing
+                scheme -= landing
             # normal chain: main spring d1, instantaneous spring, second KV element, flow
             inv_k_inst = chain[li, INV_K_INST]
             d1_0 = delta[c] - fprev[c] * inv_k_inst - delta2[c] - dflow[c]
