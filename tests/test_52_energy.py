@@ -86,3 +86,24 @@ def test_box_window_closes_and_survives_the_hand_over(data_dir):
     assert abs(ledger["balance_rel"]) < 1e-9
     # the walls' discrete work goes mostly into the scheme's velocity update, not physics
     assert ledger["scheme_J"] > 0.9 * ledger["work_in_J"] > 0.0
+
+
+def test_a_landing_is_dissipated_by_its_contact_at_any_step():
+    """A peach dropped 5 mm onto a plate lands at 0.31 m/s on its overdamped contact
+    (m / cn = 3.5 us). A 1 ms step stops it in one step, and the loss is the velocity
+    update's 1/2 m dv^2; the contact books its dashpot's share of it (docs/dem.md,
+    "Energy ledger"). So, at a large step as at a small one, the contact dissipates the
+    kinetic energy of the touch (and the little creep after it), and the scheme keeps
+    next to nothing. Without the share the contact booked 70 % of it at 1 ms and 43 %
+    at 0.25 ms."""
+    mass = 4 / 3 * np.pi * R**3 * FRUIT.density
+    touch = mass * 9.81 * 5e-3  # the kinetic energy at the touch [J]
+    for dt in (1e-3, 2.5e-4, 1e-5):
+        scene = Scene(materials=[FRUIT, WOOD], positions=[[0, 0, R + 5e-3]], radii=R,
+                      sphere_material=0, walls=[Wall((0, 0, 0), (0, 0, 1), 1)])
+        sim = Simulation(scene, dt=dt)
+        sim.run_until(0.05)  # landed at 0.032 s, then creeping under its weight
+        p, ledger = sim.packed, sim.ledger()
+        assert p.dissipated[p.slot_of(0, 0, wall=True)] == pytest.approx(touch, rel=1e-3)
+        assert abs(ledger["scheme_J"]) < 1e-4 * touch
+        assert abs(ledger["balance_rel"]) < 1e-6  # the speculative touch: 3e-9

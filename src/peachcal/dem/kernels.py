@@ -1486,16 +1486,38 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             if prescribed:
                 vn_wall = vwall[c, 0] * nrm[c, 0] + vwall[c, 1] * nrm[c, 1] \
                     + vwall[c, 2] * nrm[c, 2]
+            # a landing: the kinetic energy that the step's dashpot force takes from the
+            # change of the contact's relative normal velocity, 1/2 h f_d (w+ - w), is in
+            # the scheme's 1/2 |du|^2_M (backward Euler stops it in one step); it is the
+            # dashpot's, so the contact books it (docs/dem.md, "Energy ledger"). It
+            # vanishes as the step resolves the motion (w+ - w = O(dt)). A speculative
+            # contact's force is all dashpot
+            landing = 0.0
+            if st != CLIPPED and b_full[c] > 0.0:
+                a, b = slot_a[c], slot_b[c]
+                w_start = 0.0  # the relative normal velocity at the step's start
+                for d in range(3):
+                    if not slot_wall[c]:
+                        v_b = u_prev[3 * b + d]
+                    elif w_kind[b] == LOADED:
+                        v_b = u_prev[3 * n_s + b] * w_normal[b, d]
+                    else:
+                        v_b = wvel_last[b, d]
+                    w_start += (u_prev[3 * a + d] - v_b) * nrm[c, d]
+                f_d = f_solve if speculative[c] else -b_full[c] * wn
+                landing = 0.5 * h_v * f_d * (wn - w_start)
+                scheme -= landing
             if speculative[c]:
                 # closed within the step: a contact from the next step on; its dashpot
                 # took the approach beyond the gap
                 fprev[c] = fn
                 state[c] = STICK if fn > 0.0 else INACTIVE
-                d_c += f_solve * dn
+                d_c += f_solve * dn + landing
                 dissip += d_c
                 dissipated[c] += d_c
                 work += dt * f_solve * vn_wall
                 continue
+            d_c += landing
             li = slot_law[c]
             kn, cn, ks, cs = laws[li, KN], laws[li, CN], laws[li, KS], laws[li, CS]
             k_inst, kn2, cn2, c_flow = laws[li, K_INST], laws[li, KN2], laws[li, CN2], \
@@ -1537,25 +1559,6 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     shear[c, d] = 0.0
                 if ks > 0.0:
                     d_c += 0.5 * s0 / ks  # a clipped contact drops its shear spring
-            # a landing: the kinetic energy that the step's dashpot force takes from the
-            # change of the contact's relative normal velocity, 1/2 h f_d (w+ - w), is in
-            # the scheme's 1/2 |du|^2_M (backward Euler stops it in one step); it is the
-            # dashpot's, so the contact books it (docs/damage.md). It vanishes as the
-            # step resolves the motion (w+ - w = O(dt))
-            if st != CLIPPED and b_full[c] > 0.0:
-                a, b = slot_a[c], slot_b[c]
-                w_start = 0.0  # the relative normal velocity at the step's start
-                for d in range(3):
-                    if not slot_wall[c]:
-                        v_b = u_prev[3 * b + d]
-                    elif w_kind[b] == LOADED:
-                        v_b = u_prev[3 * n_s + b] * w_normal[b, d]
-                    else:
-                        v_b = wvel_last[b, d]
-                    w_start += (u_prev[3 * a + d] - v_b) * nrm[c, d]
-                landing = -0.5 * h_v * b_full[c] * wn * (wn - w_start)
-                d_c += landing
-                scheme -= landing
             # normal chain: main spring d1, instantaneous spring, second KV element, flow
             inv_k_inst = chain[li, INV_K_INST]
             d1_0 = delta[c] - fprev[c] * inv_k_inst - delta2[c] - dflow[c]
