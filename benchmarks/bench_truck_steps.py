@@ -18,13 +18,13 @@ import time
 import warnings
 from dataclasses import replace
 
-import numpy as np
-
 from peachcal.box.build import settled_box
+from peachcal.box.damage import damage_tables
 from peachcal.box.scene import load_scene
 from peachcal.dem.run import Simulation
 from peachcal.demo import LabPipeline
 from peachcal.files import shipped_data_dir
+from peachcal.params import as_params
 
 
 def trip(config, params, steps_per_s, seconds):
@@ -35,14 +35,9 @@ def trip(config, params, steps_per_s, seconds):
     start = time.perf_counter()
     sim.run_until(seconds)
     wall = time.perf_counter() - start
-    _, impacts = sim.contact_totals()
-    p = sim.packed
-    layer = np.asarray(table.layer)
-    per_fruit = np.zeros(len(layer))
-    np.add.at(per_fruit, p.slot_a, impacts)
-    pairs = p.slot_wall == 0
-    np.add.at(per_fruit, p.slot_b[pairs], impacts[pairs])
-    by_layer = {int(k): float(per_fruit[layer == k].mean()) for k in np.unique(layer)}
+    _, _, fruits = damage_tables(sim.packed, sim.episodes(open_too=True), table, config,
+                                 params)
+    by_layer = fruits.groupby("layer").impacts.mean().to_dict()
     ledger = sim.ledger()
     return by_layer, ledger["dissipated_J"], ledger["scheme_J"], wall
 
@@ -54,7 +49,7 @@ def main():
                         help="steps per second, comma-separated")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
-    params = LabPipeline().params
+    params = as_params(LabPipeline().params)
     base = load_scene(shipped_data_dir() / "scenes" / "truck_d4169.yaml")
     runs = [(n, float(n)) for n in (int(x) for x in args.steps.split(","))]
     runs.insert(min(2, len(runs)), (4096, None))
