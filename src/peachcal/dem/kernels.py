@@ -157,19 +157,17 @@ def stream_end(w_kind, w_freq, w_tab_t, w_tab_n):
 
 @njit(**HELPER)
 def _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm, la,
-                        lb, vwall, out):
-    """out[c] = velocity of body a relative to body b at each active contact c, from the
-    DOF vector u and the walls' prescribed velocities vwall[c]."""
+                        lb, vwall, tangential, out, out_n):
+    """out_n[c] = the normal component, along nrm[c], of the velocity of body a relative
+    to body b at each active contact c, from the DOF vector u and the walls' prescribed
+    velocities vwall[c]; out[c] = the whole relative velocity where tangential[c] (a
+    contact with no tangential spring or dashpot needs only the normal part, which the
+    spins do not move)."""
     spin0 = u.shape[0] - 3 * n_s  # the DOF layout: see advance
     for q in range(n_active):
         c = active[q]
         a, b = slot_a[c], slot_b[c]
         ia = 3 * a
-        ra = spin0 + 3 * a
-        # rotational part: (l_a w_a + l_b w_b) x n
-        r0 = la[c] * u[ra]
-        r1 = la[c] * u[ra + 1]
-        r2 = la[c] * u[ra + 2]
         w0, w1, w2 = u[ia], u[ia + 1], u[ia + 2]
         if slot_wall[c]:
             if w_kind[b] == LOADED:
@@ -183,16 +181,27 @@ def _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_k
                 w2 -= vwall[c, 2]
         else:
             ib = 3 * b
-            rb = spin0 + 3 * b
             w0 -= u[ib]
             w1 -= u[ib + 1]
             w2 -= u[ib + 2]
+        if not tangential[c]:
+            out_n[c] = w0 * nrm[c, 0] + w1 * nrm[c, 1] + w2 * nrm[c, 2]
+            continue
+        # rotational part: (l_a w_a + l_b w_b) x n
+        ra = spin0 + 3 * a
+        r0 = la[c] * u[ra]
+        r1 = la[c] * u[ra + 1]
+        r2 = la[c] * u[ra + 2]
+        if not slot_wall[c]:
+            rb = spin0 + 3 * b
             r0 += lb[c] * u[rb]
             r1 += lb[c] * u[rb + 1]
             r2 += lb[c] * u[rb + 2]
-        out[c, 0] = w0 - (r1 * nrm[c, 2] - r2 * nrm[c, 1])
-        out[c, 1] = w1 - (r2 * nrm[c, 0] - r0 * nrm[c, 2])
-        out[c, 2] = w2 - (r0 * nrm[c, 1] - r1 * nrm[c, 0])
+        o0 = w0 - (r1 * nrm[c, 2] - r2 * nrm[c, 1])
+        o1 = w1 - (r2 * nrm[c, 0] - r0 * nrm[c, 2])
+        o2 = w2 - (r0 * nrm[c, 1] - r1 * nrm[c, 0])
+        out[c, 0], out[c, 1], out[c, 2] = o0, o1, o2
+        out_n[c] = o0 * nrm[c, 0] + o1 * nrm[c, 1] + o2 * nrm[c, 2]
 
 
 @njit(**HELPER)
@@ -752,6 +761,13 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     for c in range(n_slots):
         mb = mat_w[slot_b[c]] if slot_wall[c] else mat_s[slot_b[c]]
         slot_law[c] = law_index[mat_s[slot_a[c]], mb]
+    # the slots with a tangential spring or dashpot (or a shear force to keep: a slot
+    # without either never makes one, so the flag holds for the call)
+    tangential = np.empty(n_slots, dtype=np.bool_)
+    for c in range(n_slots):
+        li = slot_law[c]
+        tangential[c] = laws[li, KS] != 0.0 or laws[li, CS] != 0.0 or shear[c, 0] != 0.0 \
+            or shear[c, 1] != 0.0 or shear[c, 2] != 0.0
 
     chain = _chain(laws, dt)
     inv_dt = 1.0 / dt
@@ -803,7 +819,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     ic_bodies = np.zeros(n_s, dtype=np.int64)
     ic_count = np.zeros(2, dtype=np.int64)
     inv_diag = np.ones(n_dof)
-    wrel = np.zeros((n_slots, 3))
+    wrel = np.zeros((n_slots, 3))  # contact velocities (tangential slots)
+    wrel_n = np.zeros(n_slots)  # their normal parts (every active slot)
     active = np.empty(n_slots, dtype=np.int64)
     nrm = np.zeros((n_slots, 3))
     la = np.zeros(n_slots)
@@ -1122,6 +1139,9 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             a_expl[c] = num * chain[li, INV_DEN]
             b_full[c] = chain[li, B_CHAIN]
             force_scale = max(force_scale, abs(a_expl[c]))
+            trial_state[c] = state[c]
+            if not tangential[c]:
+                continue  # no shear
             # shear: the stored elastic force turned into the new tangent plane
             sn = shear[c, 0] * nrm[c, 0] + shear[c, 1] * nrm[c, 1] + shear[c, 2] * nrm[c, 2]
             old2 = shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2
@@ -1136,7 +1156,6 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 # slip force from the last normal force, along the shear force
                 for d in range(3):
                     f_tan[c, d] = shear[c, d]
-            trial_state[c] = state[c]
 
         # --- velocity solve, repeated until the contact states agree ------------------
         # warm start: the velocity extrapolated from the last two steps (after the
@@ -1206,10 +1225,12 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 # shear (elastic or slip) as e; a prescribed wall's velocity adds its
                 # known drag through the dashpots to both
                 gn = a_expl[c]
-                e0 = shear[c, 0] if stick else f_tan[c, 0]
-                e1 = shear[c, 1] if stick else f_tan[c, 1]
-                e2 = shear[c, 2] if stick else f_tan[c, 2]
-                f_used[c, 0], f_used[c, 1], f_used[c, 2] = e0, e1, e2
+                e0, e1, e2 = 0.0, 0.0, 0.0  # (a slot with no tangential law has none)
+                if tangential[c]:
+                    e0 = shear[c, 0] if stick else f_tan[c, 0]
+                    e1 = shear[c, 1] if stick else f_tan[c, 1]
+                    e2 = shear[c, 2] if stick else f_tan[c, 2]
+                    f_used[c, 0], f_used[c, 1], f_used[c, 2] = e0, e1, e2
                 if wall and not loaded:
                     v0, v1, v2 = vwall[c, 0], vwall[c, 1], vwall[c, 2]
                     vn = v0 * n0 + v1 * n1 + v2 * n2
@@ -1350,10 +1371,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             # contact states implied by u+: clipped normal force, Coulomb sliding
             changed = False
             _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
-                                nrm, la, lb, vwall, wrel)
+                                nrm, la, lb, vwall, tangential, wrel, wrel_n)
             for q in range(n_active):
                 c = active[q]
-                wn = wrel[c, 0] * nrm[c, 0] + wrel[c, 1] * nrm[c, 1] + wrel[c, 2] * nrm[c, 2]
+                wn = wrel_n[c]
                 fn = a_expl[c] - b_full[c] * wn
                 # a dead band around zero keeps the state of a contact whose force is
                 # nil either way (touching neighbours): flipping those costs passes and
@@ -1363,6 +1384,15 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     new_state = CLIPPED
                 elif speculative[c]:
                     new_state = STICK
+                elif not tangential[c]:
+                    # no shear to trial: it slips (with none) only under a pull
+                    limit = laws[slot_law[c], MU] * fn
+                    if limit < 0.0:
+                        new_state = SLIP
+                        for d in range(3):
+                            f_tan[c, d] = 0.0
+                    else:
+                        new_state = STICK
                 else:
                     limit = laws[slot_law[c], MU] * fn
                     ks_dt = laws[slot_law[c], KS] * dt
@@ -1454,12 +1484,11 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         travel_axis[1] += s1
         travel_axis[2] += s2
         elastic = 0.0
-        # wrel holds the contact velocities of u+ (from the last state check)
+        # wrel and wrel_n hold the contact velocities of u+ (from the last state check)
         for q in range(n_active):
             c = active[q]
             st = trial_state[c]
-            w0, w1, w2 = wrel[c, 0], wrel[c, 1], wrel[c, 2]
-            wn = w0 * nrm[c, 0] + w1 * nrm[c, 1] + w2 * nrm[c, 2]
+            wn = wrel_n[c]
             # the force the solve applied, and the one the histories take (no pull)
             f_solve = 0.0 if st == CLIPPED else a_expl[c] - b_full[c] * wn
             fn = max(f_solve, 0.0)
@@ -1523,42 +1552,45 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             k_inst, kn2, cn2, c_flow = laws[li, K_INST], laws[li, KN2], laws[li, CN2], \
                 laws[li, C_FLOW]
             # shear: its power on the bodies, then its history
-            s0 = shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2
+            # (a slot with no tangential law keeps no shear and takes no tangential work)
+            s0 = 0.0
             tan_wall = 0.0
-            if st == STICK:
-                # (no tangential spring or dashpot: the shear stays zero, nothing to do)
-                if ks != 0.0 or cs != 0.0:
-                    wt2 = 0.0
+            if tangential[c]:
+                s0 = shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2
+                if st == STICK:
+                    # (no tangential spring or dashpot: the shear stays zero, nothing to do)
+                    if ks != 0.0 or cs != 0.0:
+                        wt2 = 0.0
+                        for d in range(3):
+                            wt = wrel[c, d] - wn * nrm[c, d]
+                            wt2 += wt * wt
+                            if prescribed:
+                                tan_wall += (shear[c, d] - cs * wt) * vwall[c, d]
+                            shear[c, d] -= ks * dt * wt
+                        d_c += cs * wt2 * dt
+                        scheme -= 0.5 * ks * dt * dt * wt2
+                elif st == SLIP:
+                    slide = 0.0
                     for d in range(3):
-                        wt = wrel[c, d] - wn * nrm[c, d]
-                        wt2 += wt * wt
+                        slide += f_used[c, d] * (wrel[c, d] - wn * nrm[c, d])
                         if prescribed:
-                            tan_wall += (shear[c, d] - cs * wt) * vwall[c, d]
-                        shear[c, d] -= ks * dt * wt
-                    d_c += cs * wt2 * dt
-                    scheme -= 0.5 * ks * dt * dt * wt2
-            elif st == SLIP:
-                slide = 0.0
-                for d in range(3):
-                    slide += f_used[c, d] * (wrel[c, d] - wn * nrm[c, d])
-                    if prescribed:
-                        tan_wall += f_used[c, d] * vwall[c, d]
-                    shear[c, d] = f_tan[c, d]
-                # the slip force scaled to the final normal force
-                mag = math.sqrt(shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2)
-                if mag > 0.0:
+                            tan_wall += f_used[c, d] * vwall[c, d]
+                        shear[c, d] = f_tan[c, d]
+                    # the slip force scaled to the final normal force
+                    mag = math.sqrt(shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2)
+                    if mag > 0.0:
+                        for d in range(3):
+                            shear[c, d] *= laws[li, MU] * fn / mag
+                    # Coulomb: the sliding work less what the shear spring keeps
+                    d_c -= dt * slide
+                    if ks > 0.0:
+                        s1 = shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2
+                        d_c -= 0.5 * (s1 - s0) / ks
+                else:
                     for d in range(3):
-                        shear[c, d] *= laws[li, MU] * fn / mag
-                # Coulomb: the sliding work less what the shear spring keeps
-                d_c -= dt * slide
-                if ks > 0.0:
-                    s1 = shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2
-                    d_c -= 0.5 * (s1 - s0) / ks
-            else:
-                for d in range(3):
-                    shear[c, d] = 0.0
-                if ks > 0.0:
-                    d_c += 0.5 * s0 / ks  # a clipped contact drops its shear spring
+                        shear[c, d] = 0.0
+                    if ks > 0.0:
+                        d_c += 0.5 * s0 / ks  # a clipped contact drops its shear spring
             # normal chain: main spring d1, instantaneous spring, second KV element, flow
             inv_k_inst = chain[li, INV_K_INST]
             d1_0 = delta[c] - fprev[c] * inv_k_inst - delta2[c] - dflow[c]
