@@ -1,7 +1,9 @@
-"""The packed truck box's damage outputs against the step: impacts per fruit by layer
-and the energy the contacts dissipate, with the excitation sampled at the step's rate.
+"""The packed truck box's outputs against the step: impacts per fruit by layer, the
+energy the contacts dissipate and the fruits' deformations at the end (mean per PCT),
+with the excitation sampled at the step's rate.
 
     python benchmarks/bench_truck_steps.py [--trip 60] [--steps 1024,4096,16384,65536]
+                                           [--seeds K] [--workers N]
 
 The scene is data/scenes/truck_d4169.yaml (24 packed fruits, level II), settled for
 60 s at the scene's step (seed 1), then a ``--trip`` s trip at each step 1/N s with
@@ -9,17 +11,27 @@ the level-II signal synthesized at N Hz (``excitation.sample_rate_Hz``: one step
 sample, a new realization of the same profile for each N), and once at 1/4096 s with
 the scene's own 1024 Hz signal, whose linear interpolation between samples makes the
 wall's velocity jump 1024 times a second (an artefact a smaller step must not be
-given). docs/damage.md, "The energy the contacts dissipate, against a smaller step",
-reads the figures. Printed, never asserted.
+given). With ``--seeds K`` > 1, every step instead runs K realizations of the signal
+(excitation seeds 1..K, synthetic) and the figures are their mean and standard
+deviation: one packed box's deformation after a trip is one outcome of a chaotic
+motion (an upper fruit rides the one below or sinks into it), so a step is judged by
+the spread over realizations, not by one. The realizations run on ``--workers``
+processes (default: every core). docs/damage.md, "The energy the contacts dissipate,
+against a smaller step", reads the figures. Printed, never asserted.
 """
 
 import argparse
+import os
 import time
 import warnings
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
+
+import numpy as np
 
 from peachcal.box.build import settled_box
 from peachcal.box.damage import damage_tables
+from peachcal.box.run import deformations
 from peachcal.box.scene import load_scene
 from peachcal.dem.run import Simulation
 from peachcal.demo import LabPipeline
@@ -28,8 +40,9 @@ from peachcal.params import as_params
 
 
 def trip(config, params, steps_per_s, seconds):
-    """Impacts per fruit by layer, the contacts' and the scheme's dissipation [J] and
-    the wall time of a trip at dt = 1/steps_per_s."""
+    """Impacts per fruit by layer, the contacts' and the scheme's dissipation [J], the
+    mean deformation per PCT at the end [mm] and the wall time of a trip at
+    dt = 1/steps_per_s."""
     scene, table = settled_box(config, params, seed=1, dt=config.dt, settle=60.0)
     sim = Simulation(scene, dt=1.0 / steps_per_s)
     start = time.perf_counter()
@@ -39,7 +52,41 @@ def trip(config, params, steps_per_s, seconds):
                                  params)
     by_layer = fruits.groupby("layer").impacts.mean().to_dict()
     ledger = sim.ledger()
-    return by_layer, ledger["dissipated_J"], ledger["scheme_J"], wall
+    by_pct = {}
+    for row in deformations(sim.packed, table, config, seconds):
+        by_pct.setdefault(row["pct"], []).append(row["deformation_mm"])
+    mean_pct = {pct: sum(v) / len(v) for pct, v in sorted(by_pct.items())}
+    return by_layer, ledger["dissipated_J"], ledger["scheme_J"], mean_pct, wall
+
+
+def realization(job):
+    """trip() for one (scene, steps per second, trip, excitation seed) job."""
+    base, params, steps_per_s, seconds, seed = job
+    config = replace(base, sample_rate=float(steps_per_s), excitation_seed=seed)
+    return trip(config, params, steps_per_s, seconds)
+
+
+def spread(values):
+    values = np.asarray(values, dtype=float)
+    return f"{values.mean():.4g} +- {values.std(ddof=1):.2g}"
+
+
+def over_seeds(base, params, steps, seconds, seeds, workers):
+    """Every step over excitation seeds 1..seeds: mean +- sd of each figure."""
+    print(f"{seconds:g} s level-II trips of the packed box after 60 s of settling, seed 1, "
+          f"{seeds} realizations of the signal each (excitation seeds 1..{seeds}); "
+          f"mean +- sd over them")
+    jobs = [(base, params, n, seconds, k) for n in steps for k in range(1, seeds + 1)]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        results = list(pool.map(realization, jobs))
+    for i, steps_per_s in enumerate(steps):
+        runs = results[i * seeds:(i + 1) * seeds]
+        layers = ", ".join(f"layer {k}: {spread([r[0][k] for r in runs])}"
+                           for k in runs[0][0])
+        pcts = ", ".join(f"{k} {spread([r[3][k] for r in runs])}" for k in runs[0][3])
+        print(f"dt 1/{steps_per_s} s, signal at {steps_per_s} Hz: impacts per fruit {layers}; "
+              f"contacts dissipated {spread([r[1] for r in runs])} J; mean deformation [mm] "
+              f"{pcts}")
 
 
 def main():
@@ -47,21 +94,31 @@ def main():
     parser.add_argument("--trip", type=float, default=60.0, help="trip [s]")
     parser.add_argument("--steps", default="1024,4096,16384,65536",
                         help="steps per second, comma-separated")
+    parser.add_argument("--seeds", type=int, default=1,
+                        help="realizations of the signal per step")
+    parser.add_argument("--workers", type=int, default=os.cpu_count())
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     params = as_params(LabPipeline().params)
     base = load_scene(shipped_data_dir() / "scenes" / "truck_d4169.yaml")
-    runs = [(n, float(n)) for n in (int(x) for x in args.steps.split(","))]
+    steps = [int(x) for x in args.steps.split(",")]
+    if args.seeds > 1:
+        over_seeds(base, params, steps, args.trip, args.seeds, args.workers)
+        return
+    runs = [(n, float(n)) for n in steps]
     runs.insert(min(2, len(runs)), (4096, None))
     print(f"{args.trip:g} s level-II trip of the packed box after 60 s of settling, seed 1")
     for steps_per_s, rate in runs:
         config = base if rate is None else replace(base, sample_rate=rate)
-        by_layer, dissipated, scheme, wall = trip(config, params, steps_per_s, args.trip)
+        by_layer, dissipated, scheme, mean_pct, wall = trip(config, params, steps_per_s,
+                                                            args.trip)
         signal = "the scene's 1024 Hz signal, interpolated" if rate is None else \
             f"signal at {rate:g} Hz"
         layers = ", ".join(f"layer {k}: {v:.0f}" for k, v in by_layer.items())
+        pcts = ", ".join(f"{k} {v:.4f}" for k, v in mean_pct.items())
         print(f"dt 1/{steps_per_s} s, {signal}: impacts per fruit {layers}; contacts "
-              f"dissipated {dissipated:.3f} J, scheme {scheme:.3f} J ({wall:.0f} s)")
+              f"dissipated {dissipated:.3f} J, scheme {scheme:.3f} J; mean deformation "
+              f"[mm] {pcts} ({wall:.0f} s)")
 
 
 if __name__ == "__main__":
