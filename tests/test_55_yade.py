@@ -2,8 +2,10 @@
 
 Runs wherever ``yade`` is on PATH; .ci/run installs it (apt-get install -y yade).
 YADE runs below its explicit stability limit (dt 5e-6 s for one contact, 2e-6 s
-for the coupled scenes); peachcal at its automatic dt. Per contact, the overlaps
-must agree within 1 %.
+for the coupled scenes, 5e-7 s for the packed boxes lifting off, where 2e-6 s is
+itself 0.3-0.6 % off: docs/damage.md); peachcal at its automatic dt, or the truck
+scene's step. Per contact, the overlaps must agree within 1 %, and within 0.5 % of
+the largest overlap on the packed boxes lifting off.
 """
 
 import math
@@ -94,10 +96,10 @@ def test_stacked_pair_on_a_vibrating_plate_matches_yade():
     _compare(scene, 2e-6, [0.5, 1.0, 2.0, 3.0])
 
 
-def _compare_packed(scene, times, dt):
+def _compare_packed(scene, times, dt, yade_dt=2e-6):
     """Largest |overlap difference| and |position difference| over the contacts and
     spheres, as shares of the largest overlap, at peachcal's ``dt``; and the impacts."""
-    yade_overlaps, info = run_yade(scene, 2e-6, times)
+    yade_overlaps, info = run_yade(scene, yade_dt, times)
     sim = Simulation(scene, dt=dt)
     worst_overlap = worst_position = 0.0
     for k, t in enumerate(times):
@@ -112,6 +114,8 @@ def _compare_packed(scene, times, dt):
 
 
 TRUCK_DT = 1 / 1024  # the truck scene's step (data/scenes/truck_d4169.yaml)
+# YADE converged on a box lifting off (2e-6 s is 0.3-0.6 % of the overlap off there)
+LIFT_OFF_YADE_DT = 5e-7
 
 
 def test_packed_box_with_friction_matches_yade_at_the_truck_step():
@@ -126,9 +130,10 @@ def test_packed_box_lifting_off_and_landing_matches_yade_at_the_truck_step():
     """1.55 g: the fruits lift off the bottom and land every period (impacts), without
     tangential forces."""
     overlap, position, impacts = _compare_packed(packed_box(2.6e-3, 0.0),
-                                                 [0.5, 1.0, 1.5, 2.0], TRUCK_DT)
+                                                 [0.5, 1.0, 1.5, 2.0], TRUCK_DT,
+                                                 LIFT_OFF_YADE_DT)
     assert impacts >= 4 * 2 * 12  # every bottom fruit, every period
-    assert overlap < 0.01 and position < 0.01, (overlap, position)
+    assert overlap < 0.005 and position < 0.005, (overlap, position)
 
 
 def test_packed_layer_with_friction_lifting_off_matches_yade_at_the_truck_step():
@@ -136,6 +141,7 @@ def test_packed_layer_with_friction_lifting_off_matches_yade_at_the_truck_step()
     fruits lift off and land every period. (Two layers with friction on the walls do
     not agree at this step: docs/damage.md, "Accuracy with friction".)"""
     overlap, position, impacts = _compare_packed(packed_box(2.6e-3, 2 / 7, layers=1),
-                                                 [0.5, 1.0, 1.5, 2.0], TRUCK_DT)
+                                                 [0.5, 1.0, 1.5, 2.0], TRUCK_DT,
+                                                 LIFT_OFF_YADE_DT)
     assert impacts >= 4 * 24
-    assert overlap < 0.01 and position < 0.01, (overlap, position)
+    assert overlap < 0.005 and position < 0.005, (overlap, position)
