@@ -21,8 +21,9 @@ the difference to the reference's mean in standard errors, and the two-sample
 Kolmogorov-Smirnov test of each against the reference (scipy.stats.ks_2samp: its p
 value; a small one says the distributions differ). ``--out`` writes the replicates'
 overlaps as a CSV (replicate, run, time_s, overlap_um). The replicates run on
-``--workers`` processes (default: every core). docs/damage.md, "Accuracy with
-friction", reads the figures. Printed, never asserted.
+``--workers`` processes (default: every core); 24 replicates take about 18 min on 2
+cores. docs/damage.md, "Accuracy with friction", reads the figures. Printed, never
+asserted.
 """
 
 import argparse
