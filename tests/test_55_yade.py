@@ -3,7 +3,7 @@
 Runs wherever ``yade`` is on PATH; .ci/run installs it (apt-get install -y yade).
 YADE runs below its explicit stability limit (dt 5e-6 s for one contact, 2e-6 s
 for the coupled scenes, 5e-7 s for the packed boxes lifting off, where 2e-6 s is
-itself 0.3-0.6 % off: docs/damage.md); peachcal at its automatic dt, or the truck
+itself 0.4-0.7 % off: docs/damage.md); peachcal at its automatic dt, or the truck
 scene's step. Per contact, the overlaps must agree within 1 %, and within 0.5 % of
 the largest overlap on the packed boxes lifting off.
 """
@@ -114,7 +114,7 @@ def _compare_packed(scene, times, dt, yade_dt=2e-6):
 
 
 TRUCK_DT = 1 / 1024  # the truck scene's step (data/scenes/truck_d4169.yaml)
-# YADE converged on a box lifting off (2e-6 s is 0.3-0.6 % of the overlap off there)
+# YADE converged on a box lifting off (2e-6 s is 0.4-0.7 % of the overlap off there)
 LIFT_OFF_YADE_DT = 5e-7
 
 
