@@ -158,5 +158,6 @@ def main():
                       for label, values in runs.items() for i, row in enumerate(values)
                       for t, v in zip(TIMES, row, strict=True)]).to_csv(args.out, index=False)
 
+
 if __name__ == "__main__":
     main()
