@@ -768,6 +768,15 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         li = slot_law[c]
         tangential[c] = laws[li, KS] != 0.0 or laws[li, CS] != 0.0 or shear[c, 0] != 0.0 \
             or shear[c, 1] != 0.0 or shear[c, 2] != 0.0
+    # with no tangential slot nothing puts a torque on a body: every spin keeps its
+    # value (a blocked one is zero), and the step's loops over the DOFs stop before
+    # the spins (the DOF layout puts them last)
+    n_moving = 6 * n_s + n_w
+    for c in range(n_slots):
+        if tangential[c]:
+            break
+    else:
+        n_moving = 3 * n_s + n_w
 
     chain = _chain(laws, dt)
     inv_dt = 1.0 / dt
@@ -1167,7 +1176,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     u[spin0 + 3 * i + d] = angvel[i, d]
             for j in range(n_w):
                 u[3 * n_s + j] = w_sdot[j] if w_kind[j] == LOADED else 0.0
-        for k in range(n_dof):
+            for k in range(n_moving, n_dof):  # the spins held (see n_moving)
+                u[k] *= free[k]
+                u_prev[k] = u[k]
+        for k in range(n_moving):
             v_now = u[k]
             u[k] = (2.0 * v_now - u_prev[k]) * free[k]
             u_prev[k] = v_now
@@ -1178,7 +1190,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             flips[active[q]] = 0
         while True:
             passes += 1
-            for k in range(n_dof):
+            for k in range(n_moving):
                 rhs[k] = mass_dof[k] * u_prev[k] + h_v * body_load[k]
                 diag[k] = mass_dof[k]
                 is_coupled[k] = 0
@@ -1311,7 +1323,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             # branch-free (it vectorises): a blocked DOF is held at zero, a coupled
             # one keeps its warm start for the CG (inv_diag marks it: 1/diag below),
             # the others are solved here
-            for k in range(n_dof):
+            for k in range(n_moving):
                 cf = free[k] * is_coupled[k]
                 inv_diag[k] = cf
                 u[k] = free[k] * (u[k] if cf > 0.0 else rhs[k] * inv_mass[k])
@@ -1426,7 +1438,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         # - (1 - dt/h) u+.M du
         p_sum = 0.0
         q_sum = 0.0
-        for k in range(n_dof):
+        for k in range(n_moving):  # (a held spin has du = 0)
             du = u[k] - u_prev[k]
             p_sum += mass_dof[k] * u[k] * du
             q_sum += mass_dof[k] * du * du
