@@ -158,11 +158,12 @@ def stream_end(w_kind, w_freq, w_tab_t, w_tab_n):
 @njit(**HELPER)
 def _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm, la,
                         lb, vwall, tangential, out, out_n):
-    """out_n[c] = the normal component, along nrm[c], of the velocity of body a relative
-    to body b at each active contact c, from the DOF vector u and the walls' prescribed
-    velocities vwall[c]; out[c] = the whole relative velocity where tangential[c] (a
-    contact with no tangential spring or dashpot needs only the normal part, which the
-    spins do not move)."""
+    """out_n[q] = the normal component, along nrm[q], of the velocity of body a relative
+    to body b at the active contact q (slot active[q]), from the DOF vector u and the
+    walls' prescribed velocities vwall[q]; out[q] = the whole relative velocity where
+    the slot is tangential (a contact with no tangential spring or dashpot needs only
+    the normal part, which the spins do not move). Per-contact arrays are indexed by
+    the place in the active list, per-slot ones by the slot (advance's layout)."""
     spin0 = u.shape[0] - 3 * n_s  # the DOF layout: see advance
     for q in range(n_active):
         c = active[q]
@@ -172,36 +173,36 @@ def _contact_velocities(u, n_s, active, n_active, slot_a, slot_b, slot_wall, w_k
         if slot_wall[c]:
             if w_kind[b] == LOADED:
                 s_dot = u[3 * n_s + b]
-                w0 -= s_dot * nrm[c, 0]
-                w1 -= s_dot * nrm[c, 1]
-                w2 -= s_dot * nrm[c, 2]
+                w0 -= s_dot * nrm[q, 0]
+                w1 -= s_dot * nrm[q, 1]
+                w2 -= s_dot * nrm[q, 2]
             else:
-                w0 -= vwall[c, 0]
-                w1 -= vwall[c, 1]
-                w2 -= vwall[c, 2]
+                w0 -= vwall[q, 0]
+                w1 -= vwall[q, 1]
+                w2 -= vwall[q, 2]
         else:
             ib = 3 * b
             w0 -= u[ib]
             w1 -= u[ib + 1]
             w2 -= u[ib + 2]
         if not tangential[c]:
-            out_n[c] = w0 * nrm[c, 0] + w1 * nrm[c, 1] + w2 * nrm[c, 2]
+            out_n[q] = w0 * nrm[q, 0] + w1 * nrm[q, 1] + w2 * nrm[q, 2]
             continue
         # rotational part: (l_a w_a + l_b w_b) x n
         ra = spin0 + 3 * a
-        r0 = la[c] * u[ra]
-        r1 = la[c] * u[ra + 1]
-        r2 = la[c] * u[ra + 2]
+        r0 = la[q] * u[ra]
+        r1 = la[q] * u[ra + 1]
+        r2 = la[q] * u[ra + 2]
         if not slot_wall[c]:
             rb = spin0 + 3 * b
-            r0 += lb[c] * u[rb]
-            r1 += lb[c] * u[rb + 1]
-            r2 += lb[c] * u[rb + 2]
-        o0 = w0 - (r1 * nrm[c, 2] - r2 * nrm[c, 1])
-        o1 = w1 - (r2 * nrm[c, 0] - r0 * nrm[c, 2])
-        o2 = w2 - (r0 * nrm[c, 1] - r1 * nrm[c, 0])
-        out[c, 0], out[c, 1], out[c, 2] = o0, o1, o2
-        out_n[c] = o0 * nrm[c, 0] + o1 * nrm[c, 1] + o2 * nrm[c, 2]
+            r0 += lb[q] * u[rb]
+            r1 += lb[q] * u[rb + 1]
+            r2 += lb[q] * u[rb + 2]
+        o0 = w0 - (r1 * nrm[q, 2] - r2 * nrm[q, 1])
+        o1 = w1 - (r2 * nrm[q, 0] - r0 * nrm[q, 2])
+        o2 = w2 - (r0 * nrm[q, 1] - r1 * nrm[q, 0])
+        out[q, 0], out[q, 1], out[q, 2] = o0, o1, o2
+        out_n[q] = o0 * nrm[q, 0] + o1 * nrm[q, 1] + o2 * nrm[q, 2]
 
 
 @njit(**HELPER)
@@ -231,25 +232,28 @@ def _normal_dashpots(u, y, n_plain, plain_dof, plain_n, plain_hb):
 
 
 @njit(**HELPER)
-def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind, nrm, la, lb,
-              b_eff, cs_eff):
-    """y += h C u, the contact dashpots' part of (M + h C) u; returns u.(h C u).
-    The walls' prescribed velocities are excluded (they are in the right-hand side)."""
+def _dashpots(u, y, h, n_s, listed, n_listed, active, slot_a, slot_b, slot_wall, w_kind, nrm,
+              la, lb, b_eff, cs_eff):
+    """y += h C u, the contact dashpots' part of (M + h C) u, over the active contacts
+    listed (by their place in the active list) in the first n_listed of ``listed``;
+    returns u.(h C u). The walls' prescribed velocities are excluded (they are in the
+    right-hand side)."""
     quad = 0.0
     spin0 = u.shape[0] - 3 * n_s
-    for q in range(n_active):
+    for k in range(n_listed):
+        q = listed[k]
         c = active[q]
-        if b_eff[c] == 0.0 and cs_eff[c] == 0.0:
+        if b_eff[q] == 0.0 and cs_eff[q] == 0.0:
             continue
         a, b = slot_a[c], slot_b[c]
         ia = 3 * a
         ib = 3 * b
         ra = spin0 + 3 * a
         rb = spin0 + 3 * b
-        n0, n1, n2 = nrm[c, 0], nrm[c, 1], nrm[c, 2]
+        n0, n1, n2 = nrm[q, 0], nrm[q, 1], nrm[q, 2]
         wall = slot_wall[c]
         loaded = wall and w_kind[b] == LOADED
-        if cs_eff[c] == 0.0:
+        if cs_eff[q] == 0.0:
             # the normal dashpot alone: the spins neither move the contact point along
             # n nor feel a force along n, so only the translations enter
             wn = u[ia] * n0 + u[ia + 1] * n1 + u[ia + 2] * n2
@@ -257,7 +261,7 @@ def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
                 wn -= u[3 * n_s + b] * (n0 * n0 + n1 * n1 + n2 * n2)
             elif not wall:
                 wn -= u[ib] * n0 + u[ib + 1] * n1 + u[ib + 2] * n2
-            s = h * b_eff[c] * wn
+            s = h * b_eff[q] * wn
             quad += s * wn
             y[ia] += s * n0
             y[ia + 1] += s * n1
@@ -270,9 +274,9 @@ def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
                 y[ib + 2] -= s * n2
             continue
         # relative velocity of a to b at the contact point
-        r0 = la[c] * u[ra]
-        r1 = la[c] * u[ra + 1]
-        r2 = la[c] * u[ra + 2]
+        r0 = la[q] * u[ra]
+        r1 = la[q] * u[ra + 1]
+        r2 = la[q] * u[ra + 2]
         w0, w1, w2 = u[ia], u[ia + 1], u[ia + 2]
         if loaded:
             s_dot = u[3 * n_s + b]
@@ -283,17 +287,17 @@ def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
             w0 -= u[ib]
             w1 -= u[ib + 1]
             w2 -= u[ib + 2]
-            r0 += lb[c] * u[rb]
-            r1 += lb[c] * u[rb + 1]
-            r2 += lb[c] * u[rb + 2]
+            r0 += lb[q] * u[rb]
+            r1 += lb[q] * u[rb + 1]
+            r2 += lb[q] * u[rb + 2]
         w0 -= r1 * n2 - r2 * n1
         w1 -= r2 * n0 - r0 * n2
         w2 -= r0 * n1 - r1 * n0
         # the dashpot forces on a, f = -b w_n n - cs w_t, and their torques
         wn = w0 * n0 + w1 * n1 + w2 * n2
-        f0 = -b_eff[c] * wn * n0 - cs_eff[c] * (w0 - wn * n0)
-        f1 = -b_eff[c] * wn * n1 - cs_eff[c] * (w1 - wn * n1)
-        f2 = -b_eff[c] * wn * n2 - cs_eff[c] * (w2 - wn * n2)
+        f0 = -b_eff[q] * wn * n0 - cs_eff[q] * (w0 - wn * n0)
+        f1 = -b_eff[q] * wn * n1 - cs_eff[q] * (w1 - wn * n1)
+        f2 = -b_eff[q] * wn * n2 - cs_eff[q] * (w2 - wn * n2)
         quad -= h * (f0 * w0 + f1 * w1 + f2 * w2)
         t0 = n1 * f2 - n2 * f1
         t1 = n2 * f0 - n0 * f2
@@ -301,18 +305,18 @@ def _dashpots(u, y, h, n_s, active, n_active, slot_a, slot_b, slot_wall, w_kind,
         y[ia] -= h * f0
         y[ia + 1] -= h * f1
         y[ia + 2] -= h * f2
-        y[ra] += h * la[c] * t0
-        y[ra + 1] += h * la[c] * t1
-        y[ra + 2] += h * la[c] * t2
+        y[ra] += h * la[q] * t0
+        y[ra + 1] += h * la[q] * t1
+        y[ra + 2] += h * la[q] * t2
         if loaded:
             y[3 * n_s + b] += h * (f0 * n0 + f1 * n1 + f2 * n2)
         elif not wall:
             y[ib] += h * f0
             y[ib + 1] += h * f1
             y[ib + 2] += h * f2
-            y[rb] += h * lb[c] * t0
-            y[rb + 1] += h * lb[c] * t1
-            y[rb + 2] += h * lb[c] * t2
+            y[rb] += h * lb[q] * t0
+            y[rb + 1] += h * lb[q] * t1
+            y[rb + 2] += h * lb[q] * t2
     return quad
 
 
@@ -364,7 +368,7 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
                 block[i, 3 * d + e] = mass[i] if d == e else 0.0
     for q in range(n_active):
         c = active[q]
-        bc, cs = b_eff[c], cs_eff[c]
+        bc, cs = b_eff[q], cs_eff[q]
         if bc == 0.0 and cs == 0.0:
             continue
         a, b = slot_a[c], slot_b[c]
@@ -372,7 +376,7 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
         pair = not slot_wall[c]
         for d in range(3):
             for e in range(3):
-                v = alpha * nrm[c, d] * nrm[c, e] + (beta if d == e else 0.0)
+                v = alpha * nrm[q, d] * nrm[q, e] + (beta if d == e else 0.0)
                 if in_ic[a]:
                     block[a, 3 * d + e] += v
                 if pair and in_ic[b]:
@@ -385,7 +389,7 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
         a, b = slot_a[c], slot_b[c]
         if slot_wall[c] or in_ic[a] == 0 or in_ic[b] == 0:
             continue
-        bc, cs = b_eff[c], cs_eff[c]
+        bc, cs = b_eff[q], cs_eff[q]
         if bc == 0.0 and cs == 0.0:
             continue
         if in_ic[a] == 2:
@@ -393,13 +397,13 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
                 return False
             in_ic[a] = 1
         alpha, beta = h * (bc - cs), h * cs
-        n0, n1, n2 = nrm[c, 0], nrm[c, 1], nrm[c, 2]
+        n0, n1, n2 = nrm[q, 0], nrm[q, 1], nrm[q, 2]
         # w = D_a^-1 n; L_ba = -K D_a^-1 = -(alpha n w^T + beta D_a^-1)
         w0 = block_inv[a, 0] * n0 + block_inv[a, 1] * n1 + block_inv[a, 2] * n2
         w1 = block_inv[a, 3] * n0 + block_inv[a, 4] * n1 + block_inv[a, 5] * n2
         w2 = block_inv[a, 6] * n0 + block_inv[a, 7] * n1 + block_inv[a, 8] * n2
         for d in range(3):
-            nd = alpha * nrm[c, d]
+            nd = alpha * nrm[q, d]
             lower[c, 3 * d] = -(nd * w0 + beta * block_inv[a, 3 * d])
             lower[c, 3 * d + 1] = -(nd * w1 + beta * block_inv[a, 3 * d + 1])
             lower[c, 3 * d + 2] = -(nd * w2 + beta * block_inv[a, 3 * d + 2])
@@ -407,7 +411,7 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
         for d in range(3):
             ln = lower[c, 3 * d] * n0 + lower[c, 3 * d + 1] * n1 + lower[c, 3 * d + 2] * n2
             for e in range(3):
-                block[b, 3 * d + e] += alpha * ln * nrm[c, e] + beta * lower[c, 3 * d + e]
+                block[b, 3 * d + e] += alpha * ln * nrm[q, e] + beta * lower[c, 3 * d + e]
         ic_pairs[n_pairs, 0] = 3 * a
         ic_pairs[n_pairs, 1] = 3 * b
         ic_pairs[n_pairs, 2] = c
@@ -484,8 +488,8 @@ def _solve_coupled(u, rhs, h, n_s, n_cg, mass_dof, inv_diag, use_ic, block_inv, 
         ap[k] = mass_dof[k] * u[k]
     _normal_dashpots(u, ap, n_plain, plain_dof, plain_n, plain_hb)
     if n_general:
-        _dashpots(u, ap, h, n_s, general, n_general, slot_a, slot_b, slot_wall, w_kind, nrm,
-                  la, lb, b_eff, cs_eff)
+        _dashpots(u, ap, h, n_s, general, n_general, active, slot_a, slot_b, slot_wall,
+                  w_kind, nrm, la, lb, b_eff, cs_eff)
     rmax = 0.0
     for k in range(n):
         rk = (rhs[k] - ap[k]) if inv_diag[k] > 0.0 else 0.0
@@ -508,8 +512,8 @@ def _solve_coupled(u, rhs, h, n_s, n_cg, mass_dof, inv_diag, use_ic, block_inv, 
             pap += apk * p[k]
         pap += _normal_dashpots(p, ap, n_plain, plain_dof, plain_n, plain_hb)
         if n_general:
-            pap += _dashpots(p, ap, h, n_s, general, n_general, slot_a, slot_b, slot_wall,
-                             w_kind, nrm, la, lb, b_eff, cs_eff)
+            pap += _dashpots(p, ap, h, n_s, general, n_general, active, slot_a, slot_b,
+                             slot_wall, w_kind, nrm, la, lb, b_eff, cs_eff)
         if pap <= 0.0:
             return -1
         alpha = rz / pap
@@ -828,9 +832,13 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
     ic_bodies = np.zeros(n_s, dtype=np.int64)
     ic_count = np.zeros(2, dtype=np.int64)
     inv_diag = np.ones(n_dof)
-    wrel = np.zeros((n_slots, 3))  # contact velocities (tangential slots)
-    wrel_n = np.zeros(n_slots)  # their normal parts (every active slot)
+    # a step's contacts: the slots in active[:n_active]; their per-step arrays below are
+    # indexed by the place q in that list (active[q] is the slot), so that the few
+    # contacts of a step sit together in memory whatever their slots (a slot's own
+    # state, shear and histories stay indexed by the slot)
     active = np.empty(n_slots, dtype=np.int64)
+    wrel = np.zeros((n_slots, 3))  # contact velocities (tangential contacts)
+    wrel_n = np.zeros(n_slots)  # their normal parts (every contact)
     nrm = np.zeros((n_slots, 3))
     la = np.zeros(n_slots)
     lb = np.zeros(n_slots)
@@ -1028,6 +1036,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             looked_build = built[1]
         for q_c in range(n_looked):
             c = looked[q_c]
+            q = n_active  # its place in the active list, if it is active
             a, b = slot_a[c], slot_b[c]
             if slot_wall[c]:
                 height = 0.0
@@ -1043,7 +1052,6 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         + abs(vel[a, 2] - wvel[b, 2])
                     reach = 2.0 * dt * rel1 + reach_fixed + REACH_SLACK * radius[a]
                     if -dl > reach:
-                        speculative[c] = False
                         if apart[c] == 0.0 and -dl > IMPACT_GAP_SHARE * radius[a]:
                             _lose(c, t0, apart, episode, dissipated, events, n_events)
                         if apart[c] == 1.0:
@@ -1051,10 +1059,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                             looked_valid = False
                         continue
                 for d in range(3):
-                    nrm[c, d] = w_normal[b, d]
-                    vwall[c, d] = wvel[b, d]
-                la[c] = radius[a] - 0.5 * dl
-                lb[c] = 0.0
+                    nrm[q, d] = w_normal[b, d]
+                    vwall[q, d] = wvel[b, d]
+                la[q] = radius[a] - 0.5 * dl
+                lb[q] = 0.0
             else:
                 dist2 = 0.0
                 for d in range(3):
@@ -1066,7 +1074,6 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     reach = radius[a] + radius[b] + 2.0 * dt * rel1 + reach_fixed \
                         + REACH_SLACK * radius[a]
                     if dist2 > reach * reach:
-                        speculative[c] = False
                         if apart[c] == 0.0:
                             lost = radius[a] + radius[b] \
                                 + IMPACT_GAP_SHARE * min(radius[a], radius[b])
@@ -1082,11 +1089,11 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 if dist > 0.0:
                     inv_dist = 1.0 / dist
                     for d in range(3):
-                        nrm[c, d] = (pos[a, d] - pos[b, d]) * inv_dist
-                la[c] = radius[a] - 0.5 * dl
-                lb[c] = radius[b] - 0.5 * dl
+                        nrm[q, d] = (pos[a, d] - pos[b, d]) * inv_dist
+                la[q] = radius[a] - 0.5 * dl
+                lb[q] = radius[b] - 0.5 * dl
             dormant[c] = -math.inf  # looked at: not dormant (unless found apart below)
-            delta[c] = dl
+            delta[q] = dl
             rmin = radius[a] if slot_wall[c] else min(radius[a], radius[b])
             if apart[c] == 0.0 and -dl > IMPACT_GAP_SHARE * rmin:
                 # the contact is lost: its next touch is an impact (the test on apart
@@ -1095,11 +1102,11 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             # a gap this step can close is a speculative contact (docs/dem.md §2)
             closing = 0.0
             for d in range(3):
-                rel = vel[a, d] - (vwall[c, d] if slot_wall[c] else vel[b, d])
-                closing -= rel * nrm[c, d]
+                rel = vel[a, d] - (vwall[q, d] if slot_wall[c] else vel[b, d])
+                closing -= rel * nrm[q, d]
             margin = 2.0 * dt * max(closing, 0.0) + 2.0 * dt * dt * accel_scale \
                 + TOUCH_TOLERANCE * radius[a]
-            speculative[c] = dl < -TOUCH_TOLERANCE * radius[a]
+            speculative[q] = dl < -TOUCH_TOLERANCE * radius[a]
             if dl < -margin:
                 # apart: no force, no shear history; the second KV element recovers,
                 # the flow (a permanent dent) stays
@@ -1125,16 +1132,16 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 return EXCESSIVE_OVERLAP
             active[n_active] = c
             n_active += 1
-            if speculative[c]:
+            if speculative[q]:
                 # no spring, no shear: only the dashpot, on the approach beyond the gap
                 # (d+ = d + dt d' > 0); a force < 0 clips it, as for any contact
-                b_full[c] = laws[slot_law[c], CN]
-                a_expl[c] = laws[slot_law[c], CN] * dl / dt
+                b_full[q] = laws[slot_law[c], CN]
+                a_expl[q] = laws[slot_law[c], CN] * dl / dt
                 # it starts out of the solve; it joins when the solution would close
                 # the gap (force c (d + dt d')/dt > 0)
-                trial_state[c] = CLIPPED
+                trial_state[q] = CLIPPED
                 for d in range(3):
-                    f_tan[c, d] = 0.0
+                    f_tan[q, d] = 0.0
                 continue
             if state[c] == INACTIVE:
                 state[c] = STICK
@@ -1145,18 +1152,18 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             d1 = dl - fprev[c] * chain[li, INV_K_INST] - delta2[c] - dflow[c]
             num = laws[li, KN] * d1 + chain[li, C_INST] * fprev[c] \
                 + chain[li, C_KV2] * delta2[c]
-            a_expl[c] = num * chain[li, INV_DEN]
-            b_full[c] = chain[li, B_CHAIN]
-            force_scale = max(force_scale, abs(a_expl[c]))
-            trial_state[c] = state[c]
+            a_expl[q] = num * chain[li, INV_DEN]
+            b_full[q] = chain[li, B_CHAIN]
+            force_scale = max(force_scale, abs(a_expl[q]))
+            trial_state[q] = state[c]
             if not tangential[c]:
                 continue  # no shear
             # shear: the stored elastic force turned into the new tangent plane
-            sn = shear[c, 0] * nrm[c, 0] + shear[c, 1] * nrm[c, 1] + shear[c, 2] * nrm[c, 2]
+            sn = shear[c, 0] * nrm[q, 0] + shear[c, 1] * nrm[q, 1] + shear[c, 2] * nrm[q, 2]
             old2 = shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2
             if old2 > 0.0:
                 for d in range(3):
-                    shear[c, d] -= sn * nrm[c, d]
+                    shear[c, d] -= sn * nrm[q, d]
                 new = math.sqrt(shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2)
                 if new > 0.0:
                     for d in range(3):
@@ -1164,7 +1171,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             if state[c] == SLIP:
                 # slip force from the last normal force, along the shear force
                 for d in range(3):
-                    f_tan[c, d] = shear[c, d]
+                    f_tan[q, d] = shear[c, d]
 
         # --- velocity solve, repeated until the contact states agree ------------------
         # warm start: the velocity extrapolated from the last two steps (after the
@@ -1187,7 +1194,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         since_probe += 1
         passes = 0
         for q in range(n_active):
-            flips[active[q]] = 0
+            flips[q] = 0
         while True:
             passes += 1
             for k in range(n_moving):
@@ -1209,12 +1216,12 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             n_cg = spin0  # the solve's DOFs: the spins join when a dashpot couples one
             for q in range(n_active):
                 c = active[q]
-                st = trial_state[c]
+                st = trial_state[q]
                 if st == CLIPPED:
-                    b_eff[c] = 0.0
-                    cs_eff[c] = 0.0
+                    b_eff[q] = 0.0
+                    cs_eff[q] = 0.0
                     for d in range(3):
-                        f_used[c, d] = 0.0
+                        f_used[q, d] = 0.0
                     if ic_stamp[c] != ic_epoch or ic_b[c] != 0.0 or ic_cs[c] != 0.0:
                         ic_same = False
                     continue
@@ -1225,26 +1232,26 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 rb = spin0 + 3 * b
                 wall = slot_wall[c]
                 loaded = wall and w_kind[b] == LOADED
-                stick = st == STICK and not speculative[c]
-                bc = b_full[c]
+                stick = st == STICK and not speculative[q]
+                bc = b_full[q]
                 cs = laws[slot_law[c], CS] if stick else 0.0
-                b_eff[c] = bc
-                cs_eff[c] = cs
+                b_eff[q] = bc
+                cs_eff[q] = cs
                 if ic_stamp[c] != ic_epoch or ic_b[c] != bc or ic_cs[c] != cs:
                     ic_same = False
-                n0, n1, n2 = nrm[c, 0], nrm[c, 1], nrm[c, 2]
+                n0, n1, n2 = nrm[q, 0], nrm[q, 1], nrm[q, 2]
                 # explicit force on a, g = gn n + e: the normal spring part, and the
                 # shear (elastic or slip) as e; a prescribed wall's velocity adds its
                 # known drag through the dashpots to both
-                gn = a_expl[c]
+                gn = a_expl[q]
                 e0, e1, e2 = 0.0, 0.0, 0.0  # (a slot with no tangential law has none)
                 if tangential[c]:
-                    e0 = shear[c, 0] if stick else f_tan[c, 0]
-                    e1 = shear[c, 1] if stick else f_tan[c, 1]
-                    e2 = shear[c, 2] if stick else f_tan[c, 2]
-                    f_used[c, 0], f_used[c, 1], f_used[c, 2] = e0, e1, e2
+                    e0 = shear[c, 0] if stick else f_tan[q, 0]
+                    e1 = shear[c, 1] if stick else f_tan[q, 1]
+                    e2 = shear[c, 2] if stick else f_tan[q, 2]
+                    f_used[q, 0], f_used[q, 1], f_used[q, 2] = e0, e1, e2
                 if wall and not loaded:
-                    v0, v1, v2 = vwall[c, 0], vwall[c, 1], vwall[c, 2]
+                    v0, v1, v2 = vwall[q, 0], vwall[q, 1], vwall[q, 2]
                     vn = v0 * n0 + v1 * n1 + v2 * n2
                     gn += bc * vn
                     if cs != 0.0:
@@ -1268,30 +1275,30 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     q0 = n1 * e2 - n2 * e1
                     q1 = n2 * e0 - n0 * e2
                     q2 = n0 * e1 - n1 * e0
-                    rhs[ra] -= h_v * la[c] * q0
-                    rhs[ra + 1] -= h_v * la[c] * q1
-                    rhs[ra + 2] -= h_v * la[c] * q2
+                    rhs[ra] -= h_v * la[q] * q0
+                    rhs[ra + 1] -= h_v * la[q] * q1
+                    rhs[ra + 2] -= h_v * la[q] * q2
                     if not wall:
-                        rhs[rb] -= h_v * lb[c] * q0
-                        rhs[rb + 1] -= h_v * lb[c] * q1
-                        rhs[rb + 2] -= h_v * lb[c] * q2
+                        rhs[rb] -= h_v * lb[q] * q0
+                        rhs[rb + 1] -= h_v * lb[q] * q1
+                        rhs[rb + 2] -= h_v * lb[q] * q2
                 # Jacobi preconditioner: the diagonal of dt C
                 if cs == 0.0:
                     for d in range(3):
-                        tr = h_v * bc * nrm[c, d] ** 2
+                        tr = h_v * bc * nrm[q, d] ** 2
                         diag[ia + d] += tr
                         if not wall:
                             diag[ib + d] += tr
                 else:
                     for d in range(3):
-                        n2d = nrm[c, d] ** 2
+                        n2d = nrm[q, d] ** 2
                         tr = h_v * (bc * n2d + cs * (1.0 - n2d))
                         rot = h_v * cs * (1.0 - n2d)
                         diag[ia + d] += tr
-                        diag[ra + d] += rot * la[c] ** 2
+                        diag[ra + d] += rot * la[q] ** 2
                         if not wall:
                             diag[ib + d] += tr
-                            diag[rb + d] += rot * lb[c] ** 2
+                            diag[rb + d] += rot * lb[q] ** 2
                 if loaded:
                     diag[3 * n_s + b] += h_v * bc
                 # the DOFs a dashpot of this solve couples; every other free DOF has
@@ -1305,7 +1312,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     plain_hb[n_plain] = h_v * bc
                     n_plain += 1
                 else:
-                    general[n_general] = c
+                    general[n_general] = q
                     n_general += 1
                 for d in range(3):
                     is_coupled[ia + d] = 1
@@ -1350,8 +1357,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     for q in range(n_active):
                         c = active[q]
                         ic_stamp[c] = ic_epoch
-                        ic_b[c] = b_eff[c]
-                        ic_cs[c] = cs_eff[c]
+                        ic_b[c] = b_eff[q]
+                        ic_cs[c] = cs_eff[q]
             # the Jacobi part, 1/diag, where the factorization leaves it a DOF (the
             # factorization's translations keep the mark: _precondition overwrites them)
             for i in range(n_s):
@@ -1386,15 +1393,15 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                                 nrm, la, lb, vwall, tangential, wrel, wrel_n)
             for q in range(n_active):
                 c = active[q]
-                wn = wrel_n[c]
-                fn = a_expl[c] - b_full[c] * wn
+                wn = wrel_n[q]
+                fn = a_expl[q] - b_full[q] * wn
                 # a dead band around zero keeps the state of a contact whose force is
                 # nil either way (touching neighbours): flipping those costs passes and
                 # changes nothing beyond CLIP_BAND of the force scale
                 band = CLIP_BAND * force_scale
-                if fn < (-band if trial_state[c] != CLIPPED else band):
+                if fn < (-band if trial_state[q] != CLIPPED else band):
                     new_state = CLIPPED
-                elif speculative[c]:
+                elif speculative[q]:
                     new_state = STICK
                 elif not tangential[c]:
                     # no shear to trial: it slips (with none) only under a pull
@@ -1402,7 +1409,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     if limit < 0.0:
                         new_state = SLIP
                         for d in range(3):
-                            f_tan[c, d] = 0.0
+                            f_tan[q, d] = 0.0
                     else:
                         new_state = STICK
                 else:
@@ -1410,24 +1417,24 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     ks_dt = laws[slot_law[c], KS] * dt
                     trial2 = 0.0
                     for d in range(3):
-                        tmp2[d] = shear[c, d] - ks_dt * (wrel[c, d] - wn * nrm[c, d])
+                        tmp2[d] = shear[c, d] - ks_dt * (wrel[q, d] - wn * nrm[q, d])
                         trial2 += tmp2[d] ** 2
                     # |trial| > limit, without the root unless it slips
                     if limit < 0.0 or trial2 > limit * limit:
                         new_state = SLIP
                         trial = math.sqrt(trial2)
                         for d in range(3):
-                            f_tan[c, d] = tmp2[d] * (limit / trial) if trial > 0.0 else 0.0
+                            f_tan[q, d] = tmp2[d] * (limit / trial) if trial > 0.0 else 0.0
                     else:
                         new_state = STICK
                 # a contact may change its state twice per step at most: the contact
                 # problem is a complementarity problem, and a free active-set
                 # iteration can cycle between two states; a change refused here is
                 # made on the next step
-                if new_state != trial_state[c] and flips[c] < MAX_STATE_CHANGES:
+                if new_state != trial_state[q] and flips[q] < MAX_STATE_CHANGES:
                     changed = True
-                    flips[c] += 1
-                    trial_state[c] = new_state
+                    flips[q] += 1
+                    trial_state[q] = new_state
             if not changed or passes >= MAX_STATE_PASSES:
                 break
         counters[2] += passes
@@ -1499,10 +1506,10 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         # wrel and wrel_n hold the contact velocities of u+ (from the last state check)
         for q in range(n_active):
             c = active[q]
-            st = trial_state[c]
-            wn = wrel_n[c]
+            st = trial_state[q]
+            wn = wrel_n[q]
             # the force the solve applied, and the one the histories take (no pull)
-            f_solve = 0.0 if st == CLIPPED else a_expl[c] - b_full[c] * wn
+            f_solve = 0.0 if st == CLIPPED else a_expl[q] - b_full[q] * wn
             fn = max(f_solve, 0.0)
             dn = -dt * wn  # change of the overlap over the step
             d_c = 0.0  # what this contact dissipates in the step
@@ -1513,8 +1520,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     a, b = slot_a[c], slot_b[c]
                     closing = 0.0
                     for d in range(3):
-                        v_b = vwall[c, d] if slot_wall[c] else u_prev[3 * b + d]
-                        closing -= (u_prev[3 * a + d] - v_b) * nrm[c, d]
+                        v_b = vwall[q, d] if slot_wall[c] else u_prev[3 * b + d]
+                        closing -= (u_prev[3 * a + d] - v_b) * nrm[q, d]
                     episode[c, EP_START] = t0
                     episode[c, EP_PEAK] = fn
                     episode[c, EP_ENERGY] = dissipated[c]
@@ -1525,8 +1532,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             prescribed = slot_wall[c] and w_kind[slot_b[c]] != LOADED
             vn_wall = 0.0
             if prescribed:
-                vn_wall = vwall[c, 0] * nrm[c, 0] + vwall[c, 1] * nrm[c, 1] \
-                    + vwall[c, 2] * nrm[c, 2]
+                vn_wall = vwall[q, 0] * nrm[q, 0] + vwall[q, 1] * nrm[q, 1] \
+                    + vwall[q, 2] * nrm[q, 2]
             # a landing: the kinetic energy that the step's dashpot force takes from the
             # change of the contact's relative normal velocity, 1/2 h f_d (w+ - w), is in
             # the scheme's 1/2 |du|^2_M (backward Euler stops it in one step); it is the
@@ -1534,7 +1541,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             # vanishes as the step resolves the motion (w+ - w = O(dt)). A speculative
             # contact's force is all dashpot
             landing = 0.0
-            if st != CLIPPED and b_full[c] > 0.0:
+            if st != CLIPPED and b_full[q] > 0.0:
                 a, b = slot_a[c], slot_b[c]
                 w_start = 0.0  # the relative normal velocity at the step's start
                 for d in range(3):
@@ -1544,11 +1551,11 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         v_b = u_prev[3 * n_s + b] * w_normal[b, d]
                     else:
                         v_b = wvel_last[b, d]
-                    w_start += (u_prev[3 * a + d] - v_b) * nrm[c, d]
-                f_d = f_solve if speculative[c] else -b_full[c] * wn
+                    w_start += (u_prev[3 * a + d] - v_b) * nrm[q, d]
+                f_d = f_solve if speculative[q] else -b_full[q] * wn
                 landing = 0.5 * h_v * f_d * (wn - w_start)
                 scheme -= landing
-            if speculative[c]:
+            if speculative[q]:
                 # closed within the step: a contact from the next step on; its dashpot
                 # took the approach beyond the gap
                 fprev[c] = fn
@@ -1574,20 +1581,20 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     if ks != 0.0 or cs != 0.0:
                         wt2 = 0.0
                         for d in range(3):
-                            wt = wrel[c, d] - wn * nrm[c, d]
+                            wt = wrel[q, d] - wn * nrm[q, d]
                             wt2 += wt * wt
                             if prescribed:
-                                tan_wall += (shear[c, d] - cs * wt) * vwall[c, d]
+                                tan_wall += (shear[c, d] - cs * wt) * vwall[q, d]
                             shear[c, d] -= ks * dt * wt
                         d_c += cs * wt2 * dt
                         scheme -= 0.5 * ks * dt * dt * wt2
                 elif st == SLIP:
                     slide = 0.0
                     for d in range(3):
-                        slide += f_used[c, d] * (wrel[c, d] - wn * nrm[c, d])
+                        slide += f_used[q, d] * (wrel[q, d] - wn * nrm[q, d])
                         if prescribed:
-                            tan_wall += f_used[c, d] * vwall[c, d]
-                        shear[c, d] = f_tan[c, d]
+                            tan_wall += f_used[q, d] * vwall[q, d]
+                        shear[c, d] = f_tan[q, d]
                     # the slip force scaled to the final normal force
                     mag = math.sqrt(shear[c, 0] ** 2 + shear[c, 1] ** 2 + shear[c, 2] ** 2)
                     if mag > 0.0:
@@ -1605,7 +1612,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                         d_c += 0.5 * s0 / ks  # a clipped contact drops its shear spring
             # normal chain: main spring d1, instantaneous spring, second KV element, flow
             inv_k_inst = chain[li, INV_K_INST]
-            d1_0 = delta[c] - fprev[c] * inv_k_inst - delta2[c] - dflow[c]
+            d1_0 = delta[q] - fprev[c] * inv_k_inst - delta2[c] - dflow[c]
             d2_0 = delta2[c]
             flow0 = dflow[c]
             if cn2 > 0.0 or kn2 > 0.0:
@@ -1613,7 +1620,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
             if c_flow > 0.0:
                 dflow[c] += fn * chain[li, FLOW_STEP]
             d_inst1 = fn * inv_k_inst
-            d1_1 = delta[c] + dn - d_inst1 - delta2[c] - dflow[c]
+            d1_1 = delta[q] + dn - d_inst1 - delta2[c] - dflow[c]
             dd1 = d1_1 - d1_0
             dd2 = delta2[c] - d2_0
             was_clipped = state[c] == CLIPPED
