@@ -435,16 +435,13 @@ def _precondition(r, z, n_cg, inv_diag, use_ic, block_inv, lower, ic_pairs, ic_b
                   ic_count):
     """z = P^-1 r over the solve's first n_cg DOFs: Jacobi on every coupled DOF, then,
     when ``use_ic``, the block incomplete Cholesky of the translations over it, as
-    _factor_translations listed it."""
+    _factor_translations listed it. inv_diag is 1 on the factorization's translations
+    (advance leaves them so), which makes z = r there, where the factor starts."""
     for k in range(n_cg):
         z[k] = r[k] * inv_diag[k]
     if not use_ic:
         return
     n_pairs, n_bodies = ic_count[0], ic_count[1]
-    for q in range(n_bodies):
-        k = 3 * ic_bodies[q]
-        for d in range(3):
-            z[k + d] = r[k + d]
     # forward: y = L^-1 r, in elimination order
     for q in range(n_pairs):
         ia, ib, c = ic_pairs[q, 0], ic_pairs[q, 1], ic_pairs[q, 2]
