@@ -39,6 +39,7 @@ from peachcal.errors import InputError
 from peachcal.files import shipped_data_dir
 
 PAPER_DT = 8e-6
+TARGET_RATIO = 600  # the target against YADE at the paper's dt
 
 
 def overlaps(packed, n_lower):
@@ -140,6 +141,11 @@ def main():
         print(f"          ratio peachcal / YADE ({label}): {rate / yade_rate:,.0f}x over the "
               f"whole run, {ours_rate / yade_rate:,.0f}x over the window; 7200 s would take "
               f"YADE {7200 / yade_rate / 3600:.1f} h")
+        if dt == PAPER_DT:
+            # the cost of a step that the target ratio asks for, against this YADE run
+            needed = 1e6 * summary["sim_time_s"] / summary["steps"] / (TARGET_RATIO * yade_rate)
+            print(f"          {TARGET_RATIO}x needs peachcal at <= {needed:.2f} us/step over the "
+                  f"whole run (it took {1e6 * summary['wall_time_s'] / summary['steps']:.2f})")
 
 
 if __name__ == "__main__":
