@@ -41,15 +41,19 @@ for s in scene["spheres"]:
     sphere_ids.append(O.bodies.append(b))
     if any(s.get("force", (0.0, 0.0, 0.0))):
         engines.append(ForceEngine(ids=[sphere_ids[-1]], force=tuple(s["force"])))
+# walls that move alike (a box on a table) share one motion engine, as a YADE user
+# would set them up: one engine a step, not one per wall
+motions = {}
 for w in scene["walls"]:
     wid = O.bodies.append(utils.wall(w["position"], axis=w["axis"], sense=w["sense"],
                                      material=mats[w["material"]]))
     if w["kind"] == "sine":
-        omega = 2 * math.pi * w["frequency"]
-        # YADE: v = -A w sin(w t + fi); peachcal: x = A (sin(w t + phase) - sin(phase))
-        engines.append(HarmonicMotionEngine(A=tuple(w["amplitude"]), f=(w["frequency"],) * 3,
-                                            fi=(w["phase"] - math.pi / 2,) * 3, ids=[wid]))
-        assert omega > 0
+        assert w["frequency"] > 0
+        motions.setdefault((tuple(w["amplitude"]), w["frequency"], w["phase"]), []).append(wid)
+for (amplitude, frequency, phase), ids in motions.items():
+    # YADE: v = -A w sin(w t + fi); peachcal: x = A (sin(w t + phase) - sin(phase))
+    engines.append(HarmonicMotionEngine(A=amplitude, f=(frequency,) * 3,
+                                        fi=(phase - math.pi / 2,) * 3, ids=ids))
 engines.append(NewtonIntegrator(gravity=tuple(scene["gravity"]), damping=0.0))
 O.engines = engines
 O.dt = scene["dt"]
