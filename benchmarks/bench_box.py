@@ -10,10 +10,11 @@ machine includes what it gave to others); then the cost of a step over a window 
 one material and with per-fruit materials drawn from the creep population (target:
 no dearer).
 Against YADE 2023.02a, same scene from the same settled state, measured in this run
-on one thread: its throughput at the paper's dt (8e-6 s), at a stable dt
-(2e-6 s) and at a converged one (1e-6 s), the ratios (target >= 600x against the
-paper's dt), and the per-fruit overlap agreement with YADE over a common window
-(default 10 s; target within 2 %). Also the cost per step [us] and the energy
+on one thread: its throughput at the paper's dt (8e-6 s, the fastest of 3 runs), at a
+stable dt (2e-6 s) and at a converged one (1e-6 s), the ratios (target >= 600x
+against the paper's dt, and the cost of a step that target needs), and the per-fruit
+overlap agreement with YADE over a common window (default 10 s; target within 2 %).
+The window's cost of a step is the fastest of 5 runs of it. Also the energy
 ledger (docs/dem.md, "Energy ledger") over the common window: peachcal's own run of
 it from the settled state, as run_box keeps no ledger in its summary. --quick shortens
 the vibration to 600 s and the windows; --no-yade skips the YADE runs.
@@ -40,12 +41,27 @@ from peachcal.files import shipped_data_dir
 
 PAPER_DT = 8e-6
 TARGET_RATIO = 600  # the target against YADE at the paper's dt
+REPEATS = 5  # runs of the common window, for its cost of a step
+REPEATS_YADE = 3  # YADE runs at the paper's dt, for its speed
 
 
 def overlaps(packed, n_lower):
     bottom = [packed.overlap(i, 0, wall=True) for i in range(n_lower)]
     pairs = [packed.overlap(i, i + n_lower) for i in range(n_lower)]
     return np.array(bottom + pairs)
+
+
+def step_cost(scene, window):
+    """The cost of a step [s] over ``window`` s of the scene from its state: the fastest
+    of REPEATS runs (a 10 s window is ~12 ms of wall time, and a shared machine only
+    ever adds to it), and the last run's Simulation."""
+    best = float("inf")
+    for _ in range(REPEATS):
+        sim = Simulation(scene)
+        start = time.perf_counter()
+        sim.run_until(window)
+        best = min(best, (time.perf_counter() - start) / sim.steps)
+    return best, sim
 
 
 def per_fruit_cost(config, params, positions, window, one_material):
@@ -57,11 +73,9 @@ def per_fruit_cost(config, params, positions, window, one_material):
         print(f"per-fruit materials: not run ({error})")
         return
     scene.positions = positions.copy()
-    sim = Simulation(scene)
-    sim.run_until(window)
-    per_fruit = sim.wall_time / sim.steps
+    per_fruit, _ = step_cost(scene, window)
     print(f"per-fruit materials: {1e6 * per_fruit:.2f} us/step against {1e6 * one_material:.2f} "
-          f"us/step with one material over the same {window:g} s "
+          f"us/step with one material over the same {window:g} s, fastest of {REPEATS} "
           f"({per_fruit / one_material:.2f}x; target <= 1)")
 
 
@@ -106,18 +120,16 @@ def main():
     scene, table = settled_box(config, params)
     n_lower = int(np.sum(table.layer == 1))
     window = 2.0 if args.quick else 10.0
-    ours = Simulation(scene)
-    start = time.perf_counter()
-    ours.run_until(window)
-    ours_rate = window / (time.perf_counter() - start)
+    one_material, ours = step_cost(scene, window)
+    ours_rate = window / (one_material * ours.steps)
     mine = overlaps(ours.packed, n_lower)
     ledger = ours.ledger()
     print(f"energy ledger over {window:g} s of vibration from the settled positions "
-          f"({ours.steps} steps, {1e6 * ours.wall_time / ours.steps:.2f} us/step): work in "
+          f"({ours.steps} steps, {1e6 * one_material:.2f} us/step, fastest of {REPEATS}): work in "
           f"{ledger['work_in_J']:.4g} J, dissipated {ledger['dissipated_J']:.4g} J, scheme "
           f"{ledger['scheme_J']:.4g} J, change {ledger['change_J']:.4g} J, balance "
           f"{ledger['balance_rel']:.2e} of the work")
-    per_fruit_cost(config, params, scene.positions, window, ours.wall_time / ours.steps)
+    per_fruit_cost(config, params, scene.positions, window, one_material)
     if args.no_yade or yade_executable() is None:
         print("no YADE run" if args.no_yade else "yade not installed: no peer figures")
         return
@@ -125,7 +137,11 @@ def main():
     # drifts; 1e-6 s is YADE converged (it agrees with 5e-7 s to 1e-9)
     for dt, label in ((PAPER_DT, "paper's dt"), (2e-6, "stable dt"), (1e-6, "converged dt")):
         span = min(window, 2.0) if dt == PAPER_DT else window
-        records, info = run_yade(scene, dt, [span], timeout=3600)
+        # YADE's speed at the paper's dt, against which the target ratio is set: the
+        # fastest of REPEATS_YADE runs (~1 s of stepping each), as for peachcal's window
+        runs = [run_yade(scene, dt, [span], timeout=3600)
+                for _ in range(REPEATS_YADE if dt == PAPER_DT else 1)]
+        records, info = min(runs, key=lambda run: run[1]["wall_seconds"])
         theirs = np.array([records[0].get((i, 0, True), np.nan) for i in range(n_lower)]
                           + [records[0].get((i, i + n_lower, False), np.nan)
                              for i in range(n_lower)])
@@ -136,8 +152,9 @@ def main():
             agreement = np.max(np.abs(mine - theirs) / np.abs(theirs))
             text = f"largest per-contact overlap difference to peachcal after {window:g} s: " \
                    f"{agreement:.2e}"
+        fastest = f", fastest of {len(runs)}" if len(runs) > 1 else ""
         print(f"YADE at the {label} ({dt:g} s): {info['steps'] / info['wall_seconds']:.3g} "
-              f"steps/s, {yade_rate:.3g} sim-s/s; {text}")
+              f"steps/s{fastest}, {yade_rate:.3g} sim-s/s; {text}")
         print(f"          ratio peachcal / YADE ({label}): {rate / yade_rate:,.0f}x over the "
               f"whole run, {ours_rate / yade_rate:,.0f}x over the window; 7200 s would take "
               f"YADE {7200 / yade_rate / 3600:.1f} h")
