@@ -165,6 +165,21 @@ def test_a_step_that_skips_excitation_samples_is_refused(tmp_path, params, data_
     assert info.value.key == "run.dt_s" and not (tmp_path / "run").exists()
 
 
+def test_a_step_shorter_than_the_excitation_samples_is_refused(tmp_path, params, data_dir):
+    # the signal is linear between its samples: at a quarter of the sample period the
+    # wall's velocity would jump once every four steps, an artefact
+    config = load_scene(data_dir / "scenes" / "truck_d4169.yaml")
+    config = replace(config, settle=1.0, snapshots=[2.0], dt=config.dt / 4)
+    with pytest.raises(InputError) as info:
+        run_box(params, config, tmp_path / "run", seed=1)
+    assert info.value.key == "run.dt_s" and not (tmp_path / "run").exists()
+    assert "sample_rate_Hz: 4096" in str(info.value)
+    # at the step's rate the same step runs
+    fine = replace(config, sample_rate=4096.0, snapshots=[0.05], settle=0.05)
+    summary = run_box(params, fine, tmp_path / "fine", seed=1)
+    assert summary["dt_s"] == pytest.approx(1 / 4096)
+
+
 def test_truck_run_records_its_excitation_and_energy(tmp_path, params, data_dir):
     config = load_scene(data_dir / "scenes" / "truck_d4169.yaml")
     config = replace(config, settle=20.0, snapshots=[30.0], checkpoint_every=10.0)

@@ -150,17 +150,30 @@ def _damage_summary(damage, episodes, model):
 
 
 def _check_stream_step(scene, dt):
-    """A given step must be a whole fraction of a streamed excitation's sample period,
-    so that every sample is the end of a step (the automatic step is); InputError else."""
+    """A given step must be a streamed excitation's sample period: one step per sample.
+    A longer one would skip samples; a shorter one would see the wall's velocity jump
+    at every sample, since the signal is linear between its samples (on the truck scene
+    at a quarter of its step that artefact doubles the bottom fruits' impacts:
+    docs/damage.md). InputError else, with the sample rate that fits the step."""
     if dt is None:
         return
     for wall in scene.walls:
         if wall.kind == "stream":
             ratio = 1.0 / (wall.frequency * dt)
             if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-                raise InputError(f"dt = {dt:g} s is not a whole fraction of the excitation's "
-                                 f"sample period 1/{wall.frequency:g} s: use 1/{wall.frequency:g}"
-                                 f" s divided by a whole number", key="run.dt_s")
+                raise InputError(f"dt = {dt:g} s is not the excitation's sample period "
+                                 f"1/{wall.frequency:g} s: use that step, or synthesize the "
+                                 f"signal at the step's rate (excitation.sample_rate_Hz: "
+                                 f"{1.0 / dt:g}, if that is a rate the signal may have)",
+                                 key="run.dt_s")
+            if round(ratio) > 1:
+                raise InputError(f"dt = {dt:g} s is shorter than the excitation's sample "
+                                 f"period 1/{wall.frequency:g} s: the signal is linear between "
+                                 f"its samples, so the wall's velocity would jump at every "
+                                 f"sample (an artefact, not vibration); synthesize the signal "
+                                 f"at the step's rate instead (excitation.sample_rate_Hz: "
+                                 f"{1.0 / dt:g}; a new realization of the same profile)",
+                                 key="run.dt_s")
             return
 
 
