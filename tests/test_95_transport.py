@@ -178,6 +178,12 @@ def test_a_step_shorter_than_the_excitation_samples_is_refused(tmp_path, params,
     fine = replace(config, sample_rate=4096.0, snapshots=[0.05], settle=0.05)
     summary = run_box(params, fine, tmp_path / "fine", seed=1)
     assert summary["dt_s"] == pytest.approx(1 / 4096)
+    # the automatic step (a few samples' fraction for these contacts) is refused too,
+    # with the step to give
+    with pytest.raises(InputError) as info:
+        run_box(params, replace(config, dt=None), tmp_path / "auto", seed=1)
+    assert "automatic step" in str(info.value) and "run.dt_s: 0.0009765625 " in str(info.value)
+    assert not (tmp_path / "auto").exists()
 
 
 def test_truck_run_records_its_excitation_and_energy(tmp_path, params, data_dir):

@@ -150,31 +150,37 @@ def _damage_summary(damage, episodes, model):
 
 
 def _check_stream_step(scene, dt):
-    """A given step must be a streamed excitation's sample period: one step per sample.
-    A longer one would skip samples; a shorter one would see the wall's velocity jump
-    at every sample, since the signal is linear between its samples (on the truck scene
-    at a quarter of its step that artefact doubles the bottom fruits' impacts:
-    docs/damage.md). InputError else, with the sample rate that fits the step."""
-    if dt is None:
-        return
+    """The step, given (``dt``) or automatic (None), must be a streamed excitation's
+    sample period: one step per sample. A longer one would skip samples; a shorter one
+    would see the wall's velocity jump at every sample, since the signal is linear
+    between its samples (on the truck scene at a quarter of its step that artefact
+    doubles the bottom fruits' impacts: docs/damage.md). InputError else, with the step
+    or the sample rate that fits."""
     for wall in scene.walls:
-        if wall.kind == "stream":
-            ratio = 1.0 / (wall.frequency * dt)
-            if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-                raise InputError(f"dt = {dt:g} s is not the excitation's sample period "
-                                 f"1/{wall.frequency:g} s: use that step, or synthesize the "
-                                 f"signal at the step's rate (excitation.sample_rate_Hz: "
-                                 f"{1.0 / dt:g}, if that is a rate the signal may have)",
-                                 key="run.dt_s")
-            if round(ratio) > 1:
-                raise InputError(f"dt = {dt:g} s is shorter than the excitation's sample "
-                                 f"period 1/{wall.frequency:g} s: the signal is linear between "
-                                 f"its samples, so the wall's velocity would jump at every "
-                                 f"sample (an artefact, not vibration); synthesize the signal "
-                                 f"at the step's rate instead (excitation.sample_rate_Hz: "
-                                 f"{1.0 / dt:g}; a new realization of the same profile)",
-                                 key="run.dt_s")
-            return
+        if wall.kind != "stream":
+            continue
+        step = scene.auto_dt() if dt is None else dt
+        period = f"1/{wall.frequency:g} s"
+        ratio = 1.0 / (wall.frequency * step)
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+            # (the automatic step is always a whole fraction of the period)
+            raise InputError(f"dt = {step:g} s is not the excitation's sample period {period}: "
+                             f"use that step, or synthesize the signal at the step's rate "
+                             f"(excitation.sample_rate_Hz: {1.0 / step:g}, if that is a rate "
+                             f"the signal may have)", key="run.dt_s")
+        if round(ratio) > 1:
+            what = (f"the automatic step ({step:g} s, what the contacts' periods ask for)"
+                    if dt is None else f"dt = {step:g} s")
+            fix = (f"give run.dt_s: {1.0 / wall.frequency:.12g} (one step per sample, as the "
+                   f"shipped truck scene does; the scheme is stable there) or synthesize"
+                   if dt is None else "synthesize")
+            raise InputError(f"{what} is shorter than the excitation's sample period {period}: "
+                             f"the signal is linear between its samples, so the wall's "
+                             f"velocity would jump at every sample (an artefact, not "
+                             f"vibration); {fix} the signal at the step's rate "
+                             f"(excitation.sample_rate_Hz: {1.0 / step:g}; a new realization "
+                             f"of the same profile)", key="run.dt_s")
+        return
 
 
 def _finite(x):
