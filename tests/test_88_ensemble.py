@@ -240,6 +240,19 @@ def test_ensemble_bad_input_is_one_line_and_leaves_nothing(tmp_path, params, arg
     assert not out.exists()
 
 
+def test_ensemble_refuses_a_step_the_truck_signal_cannot_take(tmp_path, params, data_dir):
+    # a quarter of the signal's sample period: refused before any replicate runs
+    path = tmp_path / "params.yaml"
+    path.write_text(dump_yaml(params))
+    out = tmp_path / "ens"
+    result = _cli("ensemble", path, "--out", out, "--scene",
+                  data_dir / "scenes" / "truck_d4169.yaml", "--dt", 1 / 4096,
+                  "--replicates", "2", "--workers", "1")
+    assert result.returncode == 2, result.stderr
+    assert "shorter than the excitation's sample period" in result.stderr
+    assert "Traceback" not in result.stderr and not out.exists()
+
+
 def test_ensemble_command_writes_the_folder(tmp_path, params, data_dir):
     path = tmp_path / "params.yaml"
     path.write_text(dump_yaml(params))

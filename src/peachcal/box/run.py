@@ -31,8 +31,8 @@ from peachcal.transport.profiles import sine_grms_g
 from peachcal.transport.synthesis import AXES, survey
 from peachcal.units import G0
 
-__all__ = ["RUN_RECORD", "deformations", "fingerprint", "read_run_record", "run_box",
-           "run_record"]
+__all__ = ["RUN_RECORD", "check_stream_step", "deformations", "fingerprint", "read_run_record",
+           "run_box", "run_record"]
 
 
 def _share(k_self, k_other):
@@ -149,7 +149,7 @@ def _damage_summary(damage, episodes, model):
     return out
 
 
-def _check_stream_step(scene, dt):
+def check_stream_step(scene, dt):
     """The step, given (``dt``) or automatic (None), must be a streamed excitation's
     sample period: one step per sample. A longer one would skip samples; a shorter one
     would see the wall's velocity jump at every sample, since the signal is linear
@@ -344,7 +344,7 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
     dt = dt if dt is not None else config.dt
     settle_scene, table = build_box(config, params, seed, vibrating=False)
     scene, _ = build_box(config, params, seed, vibrating=True)
-    _check_stream_step(scene, dt)
+    check_stream_step(scene, dt)
     settle = Simulation(settle_scene, dt=dt)
     vib = Simulation(scene, dt=dt)
     key = fingerprint(params, config, seed, dt)
