@@ -357,7 +357,8 @@ def _factor_translations(h, n_s, mass, free, is_coupled, active, n_active, slot_
     factor is listed for _precondition: the eliminated pairs in order as rows (3 a,
     3 b, slot) of ic_pairs, the bodies in it in ic_bodies, their numbers in ic_count.
     Returns False when a pivot block is not positive definite (the caller uses Jacobi
-    alone)."""
+    alone). nrm, b_eff and cs_eff are indexed by the place in the active list, lower by
+    the slot (advance's layout)."""
     for i in range(n_s):
         k = 3 * i
         ok = (is_coupled[k] == 1 and is_coupled[k + 1] == 1 and is_coupled[k + 2] == 1
