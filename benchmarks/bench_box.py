@@ -3,10 +3,11 @@
     python benchmarks/bench_box.py [--quick] [--no-yade]
 
 Pipeline on the shipped data (fit-creep on all specimens, fit-friction,
-calibrate-dem), then simulate-box on data/scenes/pinto2018.yaml: prints the wall
-time (target <= 10 s on one core), steps, dt, simulated seconds per wall second and
-the cost of a step [us], and the CPU time of the call (the wall time of a shared
-machine includes what it gave to others); then the cost of a step over a window with
+calibrate-dem), then simulate-box on data/scenes/pinto2018.yaml, twice: prints the
+faster run's wall time in the DEM kernel and of the whole call, files included (target
+<= 10 s on one core), steps, dt, simulated seconds per wall second and the cost of a
+step [us], and the CPU time of the call (the wall time of a shared machine includes
+what it gave to others); then the cost of a step over a window with
 one material and with per-fruit materials drawn from the creep population (target:
 no dearer).
 Against YADE 2023.02a, same scene from the same settled state, measured in this run
@@ -41,6 +42,7 @@ from peachcal.files import shipped_data_dir
 
 PAPER_DT = 8e-6
 TARGET_RATIO = 600  # the target against YADE at the paper's dt
+REPEATS_RUN = 2  # whole runs, for the wall time
 REPEATS = 5  # runs of the common window, for its cost of a step
 REPEATS_YADE = 3  # YADE runs at the paper's dt, for its speed
 
@@ -90,23 +92,30 @@ def main():
     if args.quick:
         config.snapshots = [600.0]
     with tempfile.TemporaryDirectory() as tmp:
-        cpu_start = time.thread_time()  # the kernel runs in this thread
-        summary = run_box(params, config, Path(tmp) / "run")
-        cpu = time.thread_time() - cpu_start
+        # the whole run REPEATS_RUN times (the same result each time): the fastest
+        runs = []
+        for k in range(REPEATS_RUN):
+            cpu_start = time.thread_time()  # the kernel runs in this thread
+            summary = run_box(params, config, Path(tmp) / f"run{k}")
+            runs.append((summary["wall_time_s"], time.thread_time() - cpu_start, k, summary))
+        _, cpu, fastest, summary = min(runs, key=lambda run: run[0])
+        walls = ", ".join(f"{run[0]:.1f}" for run in runs)
         # the energy ledger of the whole vibration: it restarts at the hand-over from
         # settling, and the last checkpoint holds the final state
         packed = build_box(config, params, vibrating=True)[0].pack()
-        with np.load(Path(tmp) / "run" / "checkpoint.npz") as data:
+        with np.load(Path(tmp) / f"run{fastest}" / "checkpoint.npz") as data:
             packed.restore({name: data[name] for name in packed.STATE_FIELDS})
         run_ledger = packed.ledger()
     vib = config.duration
     vib_steps = round(vib / summary["dt_s"])
     rate = summary["sim_time_s"] / summary["wall_time_s"]
     print(f"peachcal: {summary['sim_time_s']:g} sim-s ({config.settle:g} s settling + {vib:g} s "
-          f"vibration) in {summary['wall_time_s']:.1f} s wall (target <= 10 s), "
+          f"vibration) in {summary['wall_time_s']:.1f} s wall in the kernel, "
+          f"{summary['run_wall_time_s']:.1f} s for the whole call (target <= 10 s), "
           f"{summary['steps']} steps, dt {summary['dt_s']:.3g} s (vibration ~{vib_steps} steps), "
           f"{rate:.0f} sim-s/s, {summary['steps'] / summary['wall_time_s']:.3g} steps/s, "
-          f"{1e6 * summary['wall_time_s'] / summary['steps']:.2f} us/step")
+          f"{1e6 * summary['wall_time_s'] / summary['steps']:.2f} us/step; the fastest of "
+          f"{REPEATS_RUN} runs ({walls} s)")
     print(f"          CPU time of the whole run_box call (files included; on one core, "
           f"not counting the time this shared machine gave to others): {cpu:.1f} s")
     print(f"          energy ledger over the {vib:g} s of vibration: work in "
