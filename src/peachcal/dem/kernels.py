@@ -1397,13 +1397,13 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                 # nil either way (touching neighbours): flipping those costs passes and
                 # changes nothing beyond CLIP_BAND of the force scale
                 band = CLIP_BAND * force_scale
+                limit = laws[slot_law[c], MU] * fn  # Coulomb's limit at this normal force
                 if fn < (-band if trial_state[q] != CLIPPED else band):
                     new_state = CLIPPED
                 elif speculative[q]:
                     new_state = STICK
                 elif not tangential[c]:
                     # no shear to trial: it slips (with none) only under a pull
-                    limit = laws[slot_law[c], MU] * fn
                     if limit < 0.0:
                         new_state = SLIP
                         for d in range(3):
@@ -1411,7 +1411,6 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
                     else:
                         new_state = STICK
                 else:
-                    limit = laws[slot_law[c], MU] * fn
                     ks_dt = laws[slot_law[c], KS] * dt
                     trial2 = 0.0
                     for d in range(3):
