@@ -765,20 +765,17 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage):
         slot_law[c] = law_index[mat_s[slot_a[c]], mb]
     # the slots with a tangential spring or dashpot (or a shear force to keep: a slot
     # without either never makes one, so the flag holds for the call)
+    # with no tangential slot nothing puts a torque on a body: every spin keeps its
+    # value (a blocked one is zero), and the step's loops over the DOFs stop before
+    # the spins (the DOF layout puts them last)
+    n_moving = spin0
     tangential = np.empty(n_slots, dtype=np.bool_)
     for c in range(n_slots):
         li = slot_law[c]
         tangential[c] = laws[li, KS] != 0.0 or laws[li, CS] != 0.0 or shear[c, 0] != 0.0 \
             or shear[c, 1] != 0.0 or shear[c, 2] != 0.0
-    # with no tangential slot nothing puts a torque on a body: every spin keeps its
-    # value (a blocked one is zero), and the step's loops over the DOFs stop before
-    # the spins (the DOF layout puts them last)
-    n_moving = 6 * n_s + n_w
-    for c in range(n_slots):
         if tangential[c]:
-            break
-    else:
-        n_moving = 3 * n_s + n_w
+            n_moving = n_dof
 
     chain = _chain(laws, dt)
     inv_dt = 1.0 / dt
