@@ -93,13 +93,13 @@ def main():
         config.snapshots = [600.0]
     with tempfile.TemporaryDirectory() as tmp:
         # the whole run REPEATS_RUN times (the same result each time): the fastest
-        runs = []
+        box_runs = []
         for k in range(REPEATS_RUN):
             cpu_start = time.thread_time()  # the kernel runs in this thread
             summary = run_box(params, config, Path(tmp) / f"run{k}")
-            runs.append((summary["wall_time_s"], time.thread_time() - cpu_start, k, summary))
-        _, cpu, fastest, summary = min(runs, key=lambda run: run[0])
-        walls = ", ".join(f"{run[0]:.1f}" for run in runs)
+            box_runs.append((summary["wall_time_s"], time.thread_time() - cpu_start, k, summary))
+        _, cpu, fastest, summary = min(box_runs, key=lambda run: run[0])
+        wall_times = ", ".join(f"{run[0]:.1f}" for run in box_runs)
         # the energy ledger of the whole vibration: it restarts at the hand-over from
         # settling, and the last checkpoint holds the final state
         packed = build_box(config, params, vibrating=True)[0].pack()
@@ -115,7 +115,7 @@ def main():
           f"{summary['steps']} steps, dt {summary['dt_s']:.3g} s (vibration ~{vib_steps} steps), "
           f"{rate:.0f} sim-s/s, {summary['steps'] / summary['wall_time_s']:.3g} steps/s, "
           f"{1e6 * summary['wall_time_s'] / summary['steps']:.2f} us/step; the fastest of "
-          f"{REPEATS_RUN} runs ({walls} s)")
+          f"{REPEATS_RUN} runs ({wall_times} s)")
     print(f"          CPU time of the whole run_box call (files included; on one core, "
           f"not counting the time this shared machine gave to others): {cpu:.1f} s")
     print(f"          energy ledger over the {vib:g} s of vibration: work in "
@@ -148,9 +148,9 @@ def main():
         span = min(window, 2.0) if dt == PAPER_DT else window
         # YADE's speed at the paper's dt, against which the target ratio is set: the
         # fastest of REPEATS_YADE runs (~1 s of stepping each), as for peachcal's window
-        runs = [run_yade(scene, dt, [span], timeout=3600)
-                for _ in range(REPEATS_YADE if dt == PAPER_DT else 1)]
-        records, info = min(runs, key=lambda run: run[1]["wall_seconds"])
+        yade_runs = [run_yade(scene, dt, [span], timeout=3600)
+                     for _ in range(REPEATS_YADE if dt == PAPER_DT else 1)]
+        records, info = min(yade_runs, key=lambda run: run[1]["wall_seconds"])
         theirs = np.array([records[0].get((i, 0, True), np.nan) for i in range(n_lower)]
                           + [records[0].get((i, i + n_lower, False), np.nan)
                              for i in range(n_lower)])
@@ -161,7 +161,7 @@ def main():
             agreement = np.max(np.abs(mine - theirs) / np.abs(theirs))
             text = f"largest per-contact overlap difference to peachcal after {window:g} s: " \
                    f"{agreement:.2e}"
-        fastest = f", fastest of {len(runs)}" if len(runs) > 1 else ""
+        fastest = f", fastest of {len(yade_runs)}" if len(yade_runs) > 1 else ""
         print(f"YADE at the {label} ({dt:g} s): {info['steps'] / info['wall_seconds']:.3g} "
               f"steps/s{fastest}, {yade_rate:.3g} sim-s/s; {text}")
         print(f"          ratio peachcal / YADE ({label}): {rate / yade_rate:,.0f}x over the "
