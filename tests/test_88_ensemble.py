@@ -11,7 +11,8 @@ import pandas as pd
 import pytest
 
 from peachcal.box import ensemble as ens
-from peachcal.box.scene import load_scene
+from peachcal.box.scene import load_scene, psd_profile
+from peachcal.errors import InputError
 from peachcal.files import dump_yaml
 from tests.population import calibrated_population
 from tests.synthetic_replicates import measure_driver, synthetic_result
@@ -356,6 +357,26 @@ def test_sobol_indices_are_sensible(tmp_path, params, config, client):
         # the deformation depends on the inputs: one of them explains most of it
         assert max(v["ST"] for v in per.values()) > 0.3
     assert (tmp_path / "s" / "sensitivity.json").is_file()
+
+
+def test_sensitivity_varies_the_excitation_the_scene_has(params, config, data_dir):
+    """A sine scene varies its amplitude and frequency; a truck (psd) scene its Grms
+    instead, the sine's defaults moving nothing there."""
+    from peachcal.box.sensitivity import _with_inputs, sensitivity_problem
+
+    sine, _ = sensitivity_problem(params, config)
+    assert {"amplitude", "frequency"} <= set(sine["names"]) and "grms" not in sine["names"]
+    truck = load_scene(data_dir / "scenes" / "truck_d4169.yaml")
+    problem, nominal = sensitivity_problem(params, truck)
+    assert "grms" in problem["names"]
+    assert not {"amplitude", "frequency"} & set(problem["names"])
+    assert nominal["grms"] == pytest.approx(0.52, rel=0.01)  # the level-II profile
+    low, high = problem["bounds"][problem["names"].index("grms")]
+    assert (low, high) == pytest.approx((0.8 * nominal["grms"], 1.2 * nominal["grms"]))
+    _, scaled = _with_inputs(params, truck, {"grms": 0.6})
+    assert psd_profile(scaled).grms_g() == pytest.approx(0.6)
+    with pytest.raises(InputError, match="a psd excitation has no amplitude"):
+        sensitivity_problem(params, truck, {"amplitude": 0.1})
 
 
 def test_sensitivity_bad_input(tmp_path, params):

@@ -5,17 +5,22 @@ The inputs (:data:`INPUTS`) and their ranges: each varies uniformly over
 [1 - s, 1 + s] times its value in the params and the scene (``s`` =
 :data:`RELATIVE_RANGE` unless ``ranges`` says otherwise): the contact stiffness kn and
 damping cn, the flow viscosity c_flow (only when the params have a flow dashpot), the
-fruit density, the mean diameter, the fruit friction coefficient mu, the excitation's
-amplitude and frequency. A relative range treats every input alike; a lab that knows
-an input better narrows its range (``ranges``).
+fruit density, the mean diameter, the fruit friction coefficient mu, and the
+excitation: a sine's amplitude and frequency, a random vibration's (psd) Grms (the
+profile's shape kept, the same realization of the signal scaled), nothing of a
+recorded trace. A relative range treats every input alike; a lab that knows an input
+better narrows its range (``ranges``).
 
 Sampling and indices are SALib's: Saltelli's extension of Sobol' sequences
 (``SALib.sample.sobol.sample``, first and total order: N (D + 2) box runs for D
 inputs) and ``SALib.analyze.sobol.analyze`` with bootstrap confidence intervals (95 %).
 The output of a run is the mean deformation over the fruits of each PCT at the last
 snapshot [mm]. Each run is a pure function of its input values (the scene itself is
-not random: one material, fixed diameters), so the indices are those of the inputs
-alone.
+not random: one material, fixed diameters, and a random vibration's one realization,
+of the run's seed 0 or the scene's excitation seed, scaled to each Grms), so the
+indices are those of the inputs alone. A packed box that bounces on a truck makes its
+deformation at one instant a chaotic function of them: its indices then carry the
+scatter of that chaos (wide intervals), unlike the sine table's quasi-static columns.
 """
 
 import json
@@ -28,6 +33,7 @@ import numpy as np
 from peachcal import __version__
 from peachcal.box.build import PCTS
 from peachcal.box.ensemble import box_tables, run_on_dask
+from peachcal.box.scene import psd_profile
 from peachcal.errors import InputError
 from peachcal.files import write_atomic
 from peachcal.params import as_params, validate_params
@@ -42,7 +48,10 @@ INPUTS = {"kn": ("dem", "contact stiffness [N/m]"),
           "diameter": ("scene", "mean fruit diameter [m]"),
           "mu": ("dem", "fruit friction coefficient"),
           "amplitude": ("scene", "excitation amplitude [m]"),
-          "frequency": ("scene", "excitation frequency [Hz]")}
+          "frequency": ("scene", "excitation frequency [Hz]"),
+          "grms": ("scene", "excitation level of a random-vibration profile [g rms]")}
+#: the excitation's inputs, by the scene's excitation kind
+EXCITATION_INPUTS = {"sine": ("amplitude", "frequency"), "psd": ("grms",), "trace": ()}
 #: half-width of each input's range, relative to its value
 RELATIVE_RANGE = 0.2
 
@@ -54,13 +63,19 @@ def _nominal(params, config):
         raise InputError("no dem section: run calibrate-dem first", key="dem")
     values = {"kn": dem.value("kn"), "cn": dem.value("cn"), "c_flow": dem.value("c_flow"),
               "density": p.density, "diameter": config.diameter_mean, "mu": dem.value("mu"),
-              "amplitude": config.amplitude, "frequency": config.frequency}
+              "amplitude": config.amplitude, "frequency": config.frequency,
+              "grms": psd_profile(config).grms_g() if config.excitation == "psd" else None}
+    # a scene's other excitation kinds keep the sine's defaults, which move nothing
+    for kind, names in EXCITATION_INPUTS.items():
+        if kind != config.excitation:
+            for name in names:
+                values[name] = None
     return values
 
 
 def sensitivity_problem(params, config, ranges=None):
-    """SALib's problem: the inputs with a nonzero value, each over [1 - s, 1 + s] times
-    its value (``ranges``: {input: s} to change s)."""
+    """SALib's problem: the inputs with a nonzero value that the scene uses, each over
+    [1 - s, 1 + s] times its value (``ranges``: {input: s} to change s)."""
     ranges = dict(ranges or {})
     unknown = [name for name in ranges if name not in INPUTS]
     if unknown:
@@ -68,6 +83,13 @@ def sensitivity_problem(params, config, ranges=None):
                          f"{', '.join(INPUTS)}", key="ranges")
     nominal = _nominal(params, config)
     names = [n for n in INPUTS if nominal[n] is not None and nominal[n] > 0]
+    for name in ranges:
+        if name not in names:
+            excitation = any(name in kind for kind in EXCITATION_INPUTS.values())
+            why = (f"a {config.excitation} excitation has no {name}" if excitation
+                   else f"the params give no {name}")
+            raise InputError(f"sensitivity input {name!r} does not act here ({why}); the "
+                             f"inputs here: {', '.join(names)}", key="ranges")
     bounds = []
     for name in names:
         s = ranges.get(name, RELATIVE_RANGE)
@@ -95,6 +117,8 @@ def _with_inputs(params, config, values):
         changes["amplitude"] = float(values["amplitude"])
     if "frequency" in values:
         changes["frequency"] = float(values["frequency"])
+    if "grms" in values:
+        changes["grms_g"] = float(values["grms"])
     return doc, replace(config, diameters="fixed", material="single", **changes)
 
 
