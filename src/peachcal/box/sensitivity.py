@@ -19,8 +19,10 @@ snapshot [mm]. Each run is a pure function of its input values (the scene itself
 not random: one material, fixed diameters, and a random vibration's one realization,
 of the run's seed 0 or the scene's excitation seed, scaled to each Grms), so the
 indices are those of the inputs alone. A packed box that bounces on a truck makes its
-deformation at one instant a chaotic function of them: its indices then carry the
-scatter of that chaos (wide intervals), unlike the sine table's quasi-static columns.
+deformation at one instant a chaotic function of them, and its indices carry that
+scatter: at N = 8, 60 s of settling and a 30 s run, the largest total index's 95 %
+interval was +-0.9 to 1.2 on the shipped truck scene against +-0.42 on the paper's
+sine table (the demo's params); such a scene needs a larger N.
 """
 
 import json
