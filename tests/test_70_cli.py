@@ -109,6 +109,7 @@ def test_demo_writes_its_folder(tmp_path):
     assert names == ["box_run", "close_loop", "creep_fit.png", "dem_calibration.png",
                      "ensemble", "friction_fit.png", "params.yaml", "report.md",
                      "truck_run", "validation.png", "validation.yaml"]
+    assert sorted(summary["files"] + summary["folders"]) == names  # what it says it wrote
     loop = summary["close_loop"]
     assert loop["effects"] == ["viscous-flow"]
     assert loop["after"]["calibration"]["mean_abs_error_mm"] < \

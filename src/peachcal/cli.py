@@ -788,7 +788,9 @@ def demo_cmd(out_dir, as_json):
     summary = run_demo(out_dir)
     emit(summary, as_json=as_json, stream=sys.stdout)
     if not as_json:
-        click.echo(f"peachcal demo: wrote {', '.join(summary['files'])} to {out_dir}", err=True)
+        folders = ", ".join(f"{name}/" for name in summary["folders"])
+        click.echo(f"peachcal demo: wrote {', '.join(summary['files'])} and {folders} to "
+                   f"{out_dir}", err=True)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -125,6 +125,7 @@ def run_demo(out_dir, data_dir=None):
     for name, payload in files.items():
         write_atomic(out_dir / name, payload)
     return {"out": str(out_dir), "files": list(files),
+            "folders": ["box_run", "close_loop", "ensemble", "truck_run"],
             "creep": {"model": creep_doc["model"],
                       "parameters": creep_doc["parameters"],
                       "structured_specimens": creep_doc["diagnosis"]["structured_specimens"]},
