@@ -87,7 +87,7 @@ def sensitivity_problem(params, config, ranges=None):
     names = [n for n in INPUTS if nominal[n] is not None and nominal[n] > 0]
     for name in ranges:
         if name not in names:
-            excitation = any(name in kind for kind in EXCITATION_INPUTS.values())
+            excitation = any(name in inputs for inputs in EXCITATION_INPUTS.values())
             why = (f"a {config.excitation} excitation has no {name}" if excitation
                    else f"the params give no {name}")
             raise InputError(f"sensitivity input {name!r} does not act here ({why}); the "
