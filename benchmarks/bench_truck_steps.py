@@ -17,7 +17,12 @@ deviation: one packed box's deformation after a trip is one outcome of a chaotic
 motion (an upper fruit rides the one below or sinks into it), so a step is judged by
 the spread over realizations, not by one. The realizations run on ``--workers``
 processes (default: every core). docs/damage.md, "The energy the contacts dissipate,
-against a smaller step", reads the figures. Printed, never asserted.
+against a smaller step", reads the figures. ``--support`` instead samples each trip
+64 times a second and prints, over the realizations, where the upper fruits' weight
+comes from (the lower fruits, the side walls, their neighbours: the time means of the
+vertical forces as shares of the weight), the time-mean overlap between the layers and
+the share of time that contact carries no force; ``--wall-mu`` sets the walls'
+friction (0: frictionless). Printed, never asserted.
 """
 
 import argparse
@@ -66,6 +71,61 @@ def realization(job):
     return trip(config, params, steps_per_s, seconds)
 
 
+def support(job):
+    """(shares of the upper fruits' weight carried by the lower fruits, the walls and the
+    neighbours; time-mean overlap between the layers [mm]; share of time that contact
+    carries no force) over one trip (the job of :func:`realization`), sampled 64 times
+    a second."""
+    base, params, steps_per_s, seconds, seed = job
+    config = replace(base, sample_rate=float(steps_per_s), excitation_seed=seed)
+    scene, table = settled_box(config, params, seed=1, dt=config.dt, settle=60.0)
+    sim = Simulation(scene, dt=1.0 / steps_per_s)
+    p = sim.packed
+    upper = np.asarray(table.layer) == 2
+    below = np.asarray(table.below)
+    layers = [p.slot_of(i, int(below[i])) for i in np.nonzero(below >= 0)[0]]
+    shares = np.zeros(3)  # the lower fruits, the walls, the neighbours
+    overlap = unloaded = 0.0
+    every = max(1, steps_per_s // 64)
+    samples = round(seconds * steps_per_s) // every
+    for _ in range(samples):
+        sim.step(every)
+        for c in np.nonzero(p.state)[0]:
+            a, b, wall = p.slot_a[c], p.slot_b[c], p.slot_wall[c]
+            normal = p.w_normal[b] if wall else \
+                (p.pos[a] - p.pos[b]) / np.linalg.norm(p.pos[a] - p.pos[b])
+            up = p.fprev[c] * normal[2] + p.shear[c, 2]  # the contact's vertical force on a
+            source = 1 if wall else (0 if c in layers else 2)
+            shares[source] += up * upper[a] - (0.0 if wall else up * upper[b])
+        overlap += np.mean([max(p.overlap(p.slot_a[c], p.slot_b[c], False), 0.0)
+                            for c in layers])
+        unloaded += np.mean([p.fprev[c] == 0.0 for c in layers])
+    weight = p.mass[upper].sum() * np.linalg.norm(p.gravity)
+    return shares / samples / weight, overlap / samples * 1e3, unloaded / samples
+
+
+def weight_support(base, params, steps, seconds, seeds, workers):
+    """:func:`support` at every step over excitation seeds 1..seeds: mean +- standard
+    error of each figure."""
+    print(f"{seconds:g} s level-II trips after 60 s of settling, wall mu {base.wall_mu:g}, "
+          f"{seeds} realizations each; mean +- standard error over them")
+    jobs = [(base, params, n, seconds, k) for n in steps for k in range(1, seeds + 1)]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        results = list(pool.map(support, jobs))
+
+    def mean_se(values):
+        values = np.asarray(values, dtype=float)
+        return f"{values.mean():.4g} +- {values.std(ddof=1) / np.sqrt(len(values)):.2g}"
+
+    for i, steps_per_s in enumerate(steps):
+        runs = results[i * seeds:(i + 1) * seeds]
+        carried = ", ".join(f"{name} {mean_se([r[0][k] for r in runs])}" for k, name in
+                            enumerate(("lower fruits", "walls", "neighbours")))
+        print(f"dt 1/{steps_per_s} s: shares of the upper fruits' weight: {carried}; "
+              f"overlap between the layers {mean_se([r[1] for r in runs])} mm, no force "
+              f"{mean_se([r[2] for r in runs])} of the time")
+
+
 def spread(values):
     values = np.asarray(values, dtype=float)
     return f"{values.mean():.4g} +- {values.std(ddof=1):.2g}"
@@ -97,11 +157,20 @@ def main():
     parser.add_argument("--seeds", type=int, default=1,
                         help="realizations of the signal per step")
     parser.add_argument("--workers", type=int, default=os.cpu_count())
+    parser.add_argument("--support", action="store_true",
+                        help="where the upper fruits' weight comes from (see above)")
+    parser.add_argument("--wall-mu", type=float, default=None,
+                        help="the walls' friction coefficient (default: the scene's)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     params = as_params(LabPipeline().params)
     base = load_scene(shipped_data_dir() / "scenes" / "truck_d4169.yaml")
+    if args.wall_mu is not None:
+        base = replace(base, wall_mu=args.wall_mu)
     steps = [int(x) for x in args.steps.split(",")]
+    if args.support:
+        weight_support(base, params, steps, args.trip, max(args.seeds, 2), args.workers)
+        return
     if args.seeds > 1:
         over_seeds(base, params, steps, args.trip, args.seeds, args.workers)
         return
