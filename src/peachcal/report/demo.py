@@ -422,10 +422,12 @@ def truck_section(summary, *, folder="truck_run"):
                      f"{1e3 * v['dissipated_mean_J']:.2f} | {v['damage_index_mean']:.2f} |")
     name = "bottom" if most == bottom else "top" if most == top else f"layer {most}"
     lines += ["", f"{damage['impacts']} impacts in all; the {name} layer absorbs the most "
-              "energy. Two cautions: the peak force of a landing is about the fruit's "
-              "momentum over one step, so it depends on the step (compare energies and "
-              "impacts); and with friction on the walls the large step is off while fruits "
-              "lift off (against YADE on a packed 2 x 2 x 2 box at 1.55 g), so these are "
-              "first estimates.", "",
+              "energy. Two cautions (docs/damage.md, from 128 realizations of this "
+              "signal at this and smaller steps): the peak force of a landing is about "
+              "the fruit's momentum over one step, so it depends on the step; the impacts "
+              "and the energies agree with 16 times smaller steps to about 2 %, so compare "
+              "those. And at this step the deformation between the two layers (PCT2 and "
+              "PCT3 in the run's `deformations.csv`) comes out about a fifth low with "
+              "friction on the walls: a run that needs it takes 1/4096 s.", "",
               f"![damage map]({folder}/damage_map.png)", ""]
     return "\n".join(lines) + "\n"
