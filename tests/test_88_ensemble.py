@@ -379,6 +379,18 @@ def test_sensitivity_varies_the_excitation_the_scene_has(params, config, data_di
         sensitivity_problem(params, truck, {"amplitude": 0.1})
 
 
+def test_sensitivity_refuses_a_step_the_truck_signal_cannot_take(tmp_path, params,
+                                                                 data_dir):
+    path = tmp_path / "params.yaml"
+    path.write_text(dump_yaml(params))
+    result = _cli("sensitivity", path, "--out", tmp_path / "s", "--scene",
+                  data_dir / "scenes" / "truck_d4169.yaml", "--dt", 1 / 4096,
+                  "--samples", "2", "--workers", "1")
+    assert result.returncode == 2, result.stderr
+    assert "shorter than the excitation's sample period" in result.stderr
+    assert "Traceback" not in result.stderr and not (tmp_path / "s").exists()
+
+
 def test_sensitivity_bad_input(tmp_path, params):
     path = tmp_path / "params.yaml"
     path.write_text(dump_yaml(params))

@@ -62,8 +62,7 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from peachcal import __version__
-from peachcal.box.build import build_box
-from peachcal.box.run import check_stream_step, read_record, recorded_scene, run_box
+from peachcal.box.run import check_box_step, read_record, recorded_scene, run_box
 from peachcal.errors import InputError
 from peachcal.files import open_atomic, write_atomic
 from peachcal.params import load_params, validate_params
@@ -441,11 +440,7 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError("names a file, expected an ensemble folder", file=out_dir)
-    if config.excitation == "psd":
-        # a step that would not fit the signal's samples: refused here, not by every
-        # replicate on the cluster
-        check_stream_step(build_box(config, params, seed, vibrating=True)[0],
-                          dt if dt is not None else config.dt)
+    check_box_step(params, config, seed=seed, dt=dt)
     sequences = replicate_seeds(seed, replicates)
     done = {i for i in range(replicates) if resume and replicate_done(out_dir, i)}
     todo = [i for i in range(replicates) if i not in done]

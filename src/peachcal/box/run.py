@@ -31,8 +31,8 @@ from peachcal.transport.profiles import sine_grms_g
 from peachcal.transport.synthesis import AXES, survey
 from peachcal.units import G0
 
-__all__ = ["RUN_RECORD", "check_stream_step", "deformations", "fingerprint", "read_run_record",
-           "run_box", "run_record"]
+__all__ = ["RUN_RECORD", "box_step", "check_box_step", "check_stream_step", "deformations",
+           "fingerprint", "read_run_record", "run_box", "run_record"]
 
 
 def _share(k_self, k_other):
@@ -181,6 +181,21 @@ def check_stream_step(scene, dt):
                              f"(excitation.sample_rate_Hz: {1.0 / step:g}; a new realization "
                              f"of the same profile)", key="run.dt_s")
         return
+
+
+def box_step(config, dt=None):
+    """The step of a box run [s]: ``dt`` when given (the command line's --dt), else the
+    scene's run.dt_s (None: automatic)."""
+    return dt if dt is not None else config.dt
+
+
+def check_box_step(params, config, *, seed=0, dt=None):
+    """check_stream_step for the box of ``config`` at :func:`box_step`, before any box
+    runs: a command that runs many boxes (ensemble, sensitivity) refuses a step the
+    signal cannot take once, instead of every run failing on the cluster."""
+    if config.excitation == "psd":
+        check_stream_step(build_box(config, params, seed, vibrating=True)[0],
+                          box_step(config, dt))
 
 
 def _finite(x):
@@ -341,7 +356,7 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
     run_dir = Path(run_dir)
     start = wallclock.perf_counter()
     total = config.settle + config.duration
-    dt = dt if dt is not None else config.dt
+    dt = box_step(config, dt)
     settle_scene, table = build_box(config, params, seed, vibrating=False)
     scene, _ = build_box(config, params, seed, vibrating=True)
     check_stream_step(scene, dt)

@@ -35,6 +35,7 @@ import numpy as np
 from peachcal import __version__
 from peachcal.box.build import PCTS
 from peachcal.box.ensemble import box_tables, run_on_dask
+from peachcal.box.run import check_box_step
 from peachcal.box.scene import psd_profile
 from peachcal.errors import InputError
 from peachcal.files import write_atomic
@@ -149,6 +150,9 @@ def run_sensitivity(params, config, out_dir, *, samples, seed=0, ranges=None, wo
         raise InputError(f"--samples must be a power of 2 (Sobol' sequence), 2 or more, got "
                          f"{samples}", key="samples")
     problem, nominal = sensitivity_problem(params, config, ranges)
+    # the nominal box's step (an automatic one that an input's range pushes below the
+    # sample period still fails that run, reported with the others)
+    check_box_step(params, config, dt=dt)
     x = sample.sample(problem, samples, calc_second_order=False, seed=seed)
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
