@@ -44,12 +44,18 @@ from peachcal.files import shipped_data_dir
 from peachcal.params import as_params
 
 
+def settled(config, params, steps_per_s):
+    """(the box settled for 60 s at the scene's step, seed 1, as a Simulation at
+    dt = 1/steps_per_s; its fruit table)."""
+    scene, table = settled_box(config, params, seed=1, dt=config.dt, settle=60.0)
+    return Simulation(scene, dt=1.0 / steps_per_s), table
+
+
 def trip(config, params, steps_per_s, seconds):
     """Impacts per fruit by layer, the contacts' and the scheme's dissipation [J], the
     mean deformation per PCT at the end [mm] and the wall time of a trip at
     dt = 1/steps_per_s."""
-    scene, table = settled_box(config, params, seed=1, dt=config.dt, settle=60.0)
-    sim = Simulation(scene, dt=1.0 / steps_per_s)
+    sim, table = settled(config, params, steps_per_s)
     start = time.perf_counter()
     sim.run_until(seconds)
     wall = time.perf_counter() - start
@@ -64,11 +70,15 @@ def trip(config, params, steps_per_s, seconds):
     return by_layer, ledger["dissipated_J"], ledger["scheme_J"], mean_pct, wall
 
 
+def realized(base, steps_per_s, seed):
+    """The scene with its signal synthesized at steps_per_s Hz from excitation seed."""
+    return replace(base, sample_rate=float(steps_per_s), excitation_seed=seed)
+
+
 def realization(job):
-    """trip() for one (scene, steps per second, trip, excitation seed) job."""
+    """trip() for one (scene, params, steps per second, trip, excitation seed) job."""
     base, params, steps_per_s, seconds, seed = job
-    config = replace(base, sample_rate=float(steps_per_s), excitation_seed=seed)
-    return trip(config, params, steps_per_s, seconds)
+    return trip(realized(base, steps_per_s, seed), params, steps_per_s, seconds)
 
 
 def support(job):
@@ -77,9 +87,7 @@ def support(job):
     carries no force) over one trip (the job of :func:`realization`), sampled 64 times
     a second."""
     base, params, steps_per_s, seconds, seed = job
-    config = replace(base, sample_rate=float(steps_per_s), excitation_seed=seed)
-    scene, table = settled_box(config, params, seed=1, dt=config.dt, settle=60.0)
-    sim = Simulation(scene, dt=1.0 / steps_per_s)
+    sim, table = settled(realized(base, steps_per_s, seed), params, steps_per_s)
     p = sim.packed
     upper = np.asarray(table.layer) == 2
     below = np.asarray(table.below)
@@ -104,43 +112,43 @@ def support(job):
     return shares / samples / weight, overlap / samples * 1e3, unloaded / samples
 
 
+def over_seeds(job, base, params, steps, seconds, seeds, workers):
+    """{steps per second: job's results over excitation seeds 1..seeds}, the jobs
+    (:func:`realization`, :func:`support`) run on ``workers`` processes."""
+    jobs = [(base, params, n, seconds, k) for n in steps for k in range(1, seeds + 1)]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        results = list(pool.map(job, jobs))
+    return {n: results[i * seeds:(i + 1) * seeds] for i, n in enumerate(steps)}
+
+
+def spread(values, of_mean=False):
+    """'mean +- sd' of values, or +- the standard error of the mean."""
+    values = np.asarray(values, dtype=float)
+    sd = values.std(ddof=1)
+    return f"{values.mean():.4g} +- {sd / np.sqrt(len(values)) if of_mean else sd:.2g}"
+
+
 def weight_support(base, params, steps, seconds, seeds, workers):
     """:func:`support` at every step over excitation seeds 1..seeds: mean +- standard
     error of each figure."""
     print(f"{seconds:g} s level-II trips after 60 s of settling, wall mu {base.wall_mu:g}, "
           f"{seeds} realizations each; mean +- standard error over them")
-    jobs = [(base, params, n, seconds, k) for n in steps for k in range(1, seeds + 1)]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        results = list(pool.map(support, jobs))
-
-    def mean_se(values):
-        values = np.asarray(values, dtype=float)
-        return f"{values.mean():.4g} +- {values.std(ddof=1) / np.sqrt(len(values)):.2g}"
-
-    for i, steps_per_s in enumerate(steps):
-        runs = results[i * seeds:(i + 1) * seeds]
-        carried = ", ".join(f"{name} {mean_se([r[0][k] for r in runs])}" for k, name in
+    for steps_per_s, runs in over_seeds(support, base, params, steps, seconds, seeds,
+                                        workers).items():
+        carried = ", ".join(f"{name} {spread([r[0][k] for r in runs], True)}" for k, name in
                             enumerate(("lower fruits", "walls", "neighbours")))
         print(f"dt 1/{steps_per_s} s: shares of the upper fruits' weight: {carried}; "
-              f"overlap between the layers {mean_se([r[1] for r in runs])} mm, no force "
-              f"{mean_se([r[2] for r in runs])} of the time")
+              f"overlap between the layers {spread([r[1] for r in runs], True)} mm, no force "
+              f"{spread([r[2] for r in runs], True)} of the time")
 
 
-def spread(values):
-    values = np.asarray(values, dtype=float)
-    return f"{values.mean():.4g} +- {values.std(ddof=1):.2g}"
-
-
-def over_seeds(base, params, steps, seconds, seeds, workers):
+def trips_over_seeds(base, params, steps, seconds, seeds, workers):
     """Every step over excitation seeds 1..seeds: mean +- sd of each figure."""
     print(f"{seconds:g} s level-II trips of the packed box after 60 s of settling, seed 1, "
           f"{seeds} realizations of the signal each (excitation seeds 1..{seeds}); "
           f"mean +- sd over them")
-    jobs = [(base, params, n, seconds, k) for n in steps for k in range(1, seeds + 1)]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        results = list(pool.map(realization, jobs))
-    for i, steps_per_s in enumerate(steps):
-        runs = results[i * seeds:(i + 1) * seeds]
+    for steps_per_s, runs in over_seeds(realization, base, params, steps, seconds, seeds,
+                                        workers).items():
         layers = ", ".join(f"layer {k}: {spread([r[0][k] for r in runs])}"
                            for k in runs[0][0])
         pcts = ", ".join(f"{k} {spread([r[3][k] for r in runs])}" for k in runs[0][3])
@@ -172,7 +180,7 @@ def main():
         weight_support(base, params, steps, args.trip, max(args.seeds, 2), args.workers)
         return
     if args.seeds > 1:
-        over_seeds(base, params, steps, args.trip, args.seeds, args.workers)
+        trips_over_seeds(base, params, steps, args.trip, args.seeds, args.workers)
         return
     runs = [(n, float(n)) for n in steps]
     runs.insert(min(2, len(runs)), (4096, None))
