@@ -241,14 +241,17 @@ def test_ensemble_bad_input_is_one_line_and_leaves_nothing(tmp_path, params, arg
     assert not out.exists()
 
 
-def test_ensemble_refuses_a_step_the_truck_signal_cannot_take(tmp_path, params, data_dir):
-    # a quarter of the signal's sample period: refused before any replicate runs
+@pytest.mark.parametrize("command, size", [("ensemble", ["--replicates", "2"]),
+                                           ("sensitivity", ["--samples", "2"])])
+def test_a_step_the_truck_signal_cannot_take_is_refused_before_any_box_runs(
+        tmp_path, params, data_dir, command, size):
+    # a quarter of the signal's sample period: refused before any replicate or sample
     path = tmp_path / "params.yaml"
     path.write_text(dump_yaml(params))
-    out = tmp_path / "ens"
-    result = _cli("ensemble", path, "--out", out, "--scene",
-                  data_dir / "scenes" / "truck_d4169.yaml", "--dt", 1 / 4096,
-                  "--replicates", "2", "--workers", "1")
+    out = tmp_path / "out"
+    result = _cli(command, path, "--out", out, "--scene",
+                  data_dir / "scenes" / "truck_d4169.yaml", "--dt", 1 / 4096, *size,
+                  "--workers", "1")
     assert result.returncode == 2, result.stderr
     assert "shorter than the excitation's sample period" in result.stderr
     assert "Traceback" not in result.stderr and not out.exists()
@@ -377,18 +380,6 @@ def test_sensitivity_varies_the_excitation_the_scene_has(params, config, data_di
     assert psd_profile(scaled).grms_g() == pytest.approx(0.6)
     with pytest.raises(InputError, match="a psd excitation has no amplitude"):
         sensitivity_problem(params, truck, {"amplitude": 0.1})
-
-
-def test_sensitivity_refuses_a_step_the_truck_signal_cannot_take(tmp_path, params,
-                                                                 data_dir):
-    path = tmp_path / "params.yaml"
-    path.write_text(dump_yaml(params))
-    result = _cli("sensitivity", path, "--out", tmp_path / "s", "--scene",
-                  data_dir / "scenes" / "truck_d4169.yaml", "--dt", 1 / 4096,
-                  "--samples", "2", "--workers", "1")
-    assert result.returncode == 2, result.stderr
-    assert "shorter than the excitation's sample period" in result.stderr
-    assert "Traceback" not in result.stderr and not (tmp_path / "s").exists()
 
 
 def test_sensitivity_bad_input(tmp_path, params):
