@@ -74,6 +74,24 @@ def test_negative_damping_in_params_is_named_and_leaves_no_run_folder(tmp_path, 
     assert not (tmp_path / "run").exists()
 
 
+@pytest.mark.parametrize("elements", [{"c_flow": 2e6}, {"kn2": 3000.0, "cn2": 4e5},
+                                      {"k_inst": 6000.0}])
+def test_zero_damping_under_a_series_element_is_named_and_leaves_no_run_folder(
+        tmp_path, params_file, short_scene, elements):
+    """The series chain acts through the main dashpot: with cn = 0 its elements would
+    drop out of the contact force, so a params file that asks for both is bad input."""
+    def change(doc):
+        doc["dem"]["cn"].update(value=0.0)
+        for name, value in elements.items():
+            doc["dem"][name] = {"value": value, "stderr": None,
+                                "unit": "N/m" if name.startswith("k") else "N s/m"}
+
+    _edited(params_file, change)
+    r = peachcal("simulate-box", params_file, "--scene", short_scene, "--out", tmp_path / "run")
+    assert_bad_input(r, "params.yaml", "[dem.cn.value]", *elements)
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize(("change", "key"), [
     (lambda d: d["excitation"].update(amplitude_m=-0.001), "excitation.amplitude_m"),
     (lambda d: d["run"].update(snapshots_s=[4.0, 2.0]), "run.snapshots_s"),

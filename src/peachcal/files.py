@@ -6,10 +6,17 @@ a YAML syntax error). Writing goes through a temporary file in the same folder a
 ``os.replace``, so a failed command leaves no partial file behind; the file then gets
 the permissions the user's umask gives a new file (0644 under the usual 022), not the
 0600 of a temporary file.
+
+A document (YAML or JSON) never holds inf or NaN: a quantity that is infinite or
+undefined is ``null`` with a ``<key>_reason`` beside it (:func:`finite_or_null`), and
+the writers here refuse a non-finite number, naming its key path
+(:func:`check_finite`), so that none is ever written silently.
 """
 
 import contextlib
 import json
+import math
+import numbers
 import os
 import tempfile
 from importlib import resources
@@ -17,8 +24,14 @@ from pathlib import Path
 
 from peachcal.errors import InputError
 
-__all__ = ["default_scene", "dump_yaml", "emit", "open_atomic", "read_yaml",
-           "shipped_data_dir", "write_atomic"]
+__all__ = ["REASON_SUFFIX", "check_finite", "default_scene", "dump_json", "dump_yaml", "emit",
+           "finite_or_null", "open_atomic", "read_yaml", "shipped_data_dir", "write_atomic"]
+
+#: the key beside a quantity written as null because it is infinite or undefined
+#: (``weakest_sd: null``, ``weakest_sd_reason: "singular: ..."``) says why
+REASON_SUFFIX = "_reason"
+#: the suffixes of the document files that :func:`write_atomic` checks
+_DOCUMENT_SUFFIXES = (".json", ".yaml", ".yml")
 
 
 def read_yaml(path, what):
@@ -47,10 +60,76 @@ def read_yaml(path, what):
         raise InputError(f"malformed YAML: {problem}", file=path, row=row) from None
 
 
+def finite_or_null(key, value, reason):
+    """``{key: value}`` when ``value`` is a finite number (or None); else
+    ``{key: None, key + "_reason": reason}``, for a quantity that can be infinite or
+    undefined (a singular model's sd): spread it into the entry, ``{**finite_or_null(...)}``.
+    """
+    if value is None or math.isfinite(value):
+        return {key: value}
+    return {key: None, key + REASON_SUFFIX: reason}
+
+
+def _non_finite(doc, path):
+    """(key path, value) of the first non-finite number in ``doc``, or None."""
+    if isinstance(doc, numbers.Real) and not isinstance(doc, numbers.Integral):
+        return None if math.isfinite(doc) else (path or "(the document)", doc)
+    if isinstance(doc, dict):
+        for key, value in doc.items():
+            where = f"{path}.{key}" if path else str(key)
+            found = _non_finite(key, where) or _non_finite(value, where)
+            if found:
+                return found
+    elif isinstance(doc, list | tuple):
+        for i, value in enumerate(doc):
+            found = _non_finite(value, f"{path}[{i}]")
+            if found:
+                return found
+    return None
+
+
+def check_finite(doc, what="document"):
+    """Refuse a document that holds inf or NaN anywhere: ValueError naming the key path
+    (``creep.specimens[1].diagnosis.noise.phi``) and the value. A bug of the producer,
+    not bad input: the producer writes null and a ``<key>_reason`` instead
+    (:func:`finite_or_null`)."""
+    found = _non_finite(doc, "")
+    if found is not None:
+        path, value = found
+        raise ValueError(f"refusing to write a {what} with {value!r} at {path}: a document "
+                         f"holds no inf or NaN (its producer writes null and a "
+                         f"'<key>{REASON_SUFFIX}' beside it)")
+
+
 def dump_yaml(doc):
+    """The document as YAML text; refuses inf and NaN (:func:`check_finite`)."""
     import yaml
 
+    check_finite(doc, "YAML document")
     return yaml.safe_dump(doc, sort_keys=False, allow_unicode=True, width=100)
+
+
+def dump_json(doc, *, indent=2, default=None):
+    """The document as JSON text with a final newline; refuses inf and NaN
+    (:func:`check_finite`). ``default`` converts what JSON cannot hold (numpy scalars)."""
+    check_finite(doc, "JSON document")
+    return json.dumps(doc, indent=indent, allow_nan=False, default=default) + "\n"
+
+
+def _check_document_text(path, data):
+    """A YAML or JSON file's text read back and checked (:func:`check_finite`): the last
+    guard for a document rendered without :func:`dump_yaml` or :func:`dump_json`."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in _DOCUMENT_SUFFIXES:
+        return
+    text = data.decode("utf-8", "replace") if isinstance(data, bytes) else data
+    if suffix == ".json":
+        doc = json.loads(text)
+    else:
+        import yaml
+
+        doc = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    check_finite(doc, f"document {Path(path).name}")
 
 
 def _umask():
@@ -79,7 +158,9 @@ def open_atomic(path, mode="w"):
 
 def write_atomic(path, data):
     """Write text or bytes to ``path`` through a temporary file in the same folder
-    (:func:`open_atomic`)."""
+    (:func:`open_atomic`). A ``.json``, ``.yaml`` or ``.yml`` file is read back first,
+    and refused, naming the key path, when it holds inf or NaN (:func:`check_finite`)."""
+    _check_document_text(path, data)
     with open_atomic(path, "wb" if isinstance(data, bytes) else "w") as fh:
         fh.write(data)
 
@@ -87,7 +168,7 @@ def write_atomic(path, data):
 def emit(doc, *, as_json, stream):
     """Print the document as JSON on ``stream`` when asked (nothing else goes there)."""
     if as_json:
-        stream.write(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+        stream.write(dump_json(doc))
 
 
 def shipped_data_dir():

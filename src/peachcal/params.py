@@ -61,7 +61,8 @@ class NonNegativeQuantity(Quantity):
 class PopulationStatistic(_Document):
     mean: Finite
     sd: NonNegative
-    cv: NonNegative
+    #: sd / |mean|; null (with cv_reason) for a zero mean
+    cv: NonNegative | None = None
     unit: str
 
 
@@ -237,7 +238,27 @@ def parse_params(doc, path="params.yaml"):
         for i, entry in enumerate(creep.specimens or []):
             _check_model_parameters(entry, path, f"creep.specimens.{i}")
         _check_model_parameters(creep, path, "creep")
+    _check_series_chain(params.dem, path)
     return params
+
+
+#: the series elements of a contact's normal chain (dem/contact.py; 0 or absent: none)
+SERIES_ELEMENTS = ("k_inst", "kn2", "cn2", "c_flow")
+
+
+def _check_series_chain(dem, path):
+    """A series element needs cn > 0 on the main Kelvin–Voigt element: the integrator
+    eliminates the chain through that dashpot (docs/dem.md §2, every series term of the
+    contact force is scaled by cn), so with cn = 0 the elements would drop out of the
+    force and the contact would be a bare spring kn."""
+    if dem is None or dem.cn.value > 0:
+        return
+    present = [name for name in SERIES_ELEMENTS if dem.value(name) > 0]
+    if present:
+        raise InputError(f"must be positive with the series element{'s' * (len(present) > 1)} "
+                         f"{', '.join(present)} (the series chain acts through the main "
+                         f"dashpot), got {dem.cn.value!r}: give cn > 0, or set "
+                         f"{', '.join(present)} to 0", file=path, key="dem.cn.value")
 
 
 def _check_model_parameters(entry, path, where):

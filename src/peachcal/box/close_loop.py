@@ -94,7 +94,7 @@ from peachcal.box.scores import band_check, comparison, ensemble_bands, errors
 from peachcal.box.trace import trace
 from peachcal.box.validate import observed_ensemble
 from peachcal.errors import InputError, SimulationError
-from peachcal.files import dump_yaml, write_atomic
+from peachcal.files import dump_json, dump_yaml, write_atomic
 from peachcal.paper import TOLERANCE_MM
 from peachcal.params import as_params, merge_params
 
@@ -292,7 +292,7 @@ def _check_before_run(before_run, out_dir, durations, config, seed):
 
 
 def _json(doc):
-    return json.dumps(doc, indent=1, allow_nan=False, default=float) + "\n"
+    return dump_json(doc, indent=1, default=float)
 
 
 def _central(kind, members):

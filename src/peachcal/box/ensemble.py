@@ -47,6 +47,7 @@ import contextlib
 import hashlib
 import io
 import json
+import math
 import shutil
 import tempfile
 import time as wallclock
@@ -64,7 +65,7 @@ import pyarrow.parquet as pq
 from peachcal import __version__
 from peachcal.box.run import check_box_step, read_record, recorded_scene, run_box
 from peachcal.errors import InputError
-from peachcal.files import open_atomic, write_atomic
+from peachcal.files import dump_json, finite_or_null, open_atomic, write_atomic
 from peachcal.params import load_params, validate_params
 from peachcal.units import SUFFIX_TO_SI
 
@@ -211,7 +212,7 @@ def store_replicate(out_dir, result):
     if "damage" in result:
         write_atomic(folder / "damage.csv", result["damage"])
     summary = {**result["summary"], "replicate": index, "scene_seed": result["seed"]}
-    write_atomic(folder / "summary.json", json.dumps(summary, indent=2) + "\n")
+    write_atomic(folder / "summary.json", dump_json(summary))
     part = _part(out_dir, index)
     part.parent.mkdir(exist_ok=True)
     with open_atomic(part, "wb") as fh:
@@ -230,7 +231,8 @@ def _band(v):
     """q05 .. q95, min, max, mean, sd and n of the values ``v`` [mm]."""
     entry = {name: float(np.quantile(v, q)) for name, q in QUANTILES.items()}
     entry.update(min=float(v.min()), max=float(v.max()), mean=float(v.mean()),
-                 sd=float(v.std(ddof=1)) if v.size > 1 else 0.0, n=int(v.size))
+                 **finite_or_null("sd", float(v.std(ddof=1)) if v.size > 1 else math.nan,
+                                  "undefined: one value"), n=int(v.size))
     return entry
 
 
@@ -447,8 +449,7 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
     start = wallclock.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     if record is not None:
-        write_atomic(out_dir / ENSEMBLE_RECORD,
-                     json.dumps(record, indent=2, allow_nan=False) + "\n")
+        write_atomic(out_dir / ENSEMBLE_RECORD, dump_json(record))
     jobs = {i: (run_replicate, (params, config, vary, i, sequences[i], dt)) for i in todo}
     failed = run_on_dask(jobs, lambda i, result: store_replicate(out_dir, result),
                          client=client, workers=workers, scheduler=scheduler,
@@ -463,7 +464,7 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
            "quantiles": {} if deformations is None else ensemble_quantiles(deformations),
            "failed": failed}
     write_deformations_csv(deformations, out_dir / "deformations.csv")
-    write_atomic(out_dir / "ensemble.json", json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    write_atomic(out_dir / "ensemble.json", dump_json(doc))
     if render is not None and doc["quantiles"]:
         for name, data in render(deformations, doc).items():
             write_atomic(out_dir / name, data)

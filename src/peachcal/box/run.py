@@ -25,7 +25,7 @@ from peachcal.box.damage import compliance_share, damage_tables
 from peachcal.box.scene import BruiseModel, load_scene
 from peachcal.dem.run import Simulation
 from peachcal.errors import InputError
-from peachcal.files import write_atomic
+from peachcal.files import dump_json, finite_or_null, write_atomic
 from peachcal.params import as_params, validate_params
 from peachcal.transport.profiles import sine_grms_g
 from peachcal.transport.synthesis import AXES, survey
@@ -132,7 +132,7 @@ def _damage_summary(damage, episodes, model):
     for layer, group in damage.groupby("layer"):
         by_layer[str(int(layer))] = {
             "peak_force_max_N": float(group.peak_force_N.max()),
-            "max_pressure_max_Pa": _finite(group.max_pressure_Pa.max()),
+            **_pressure(group.max_pressure_Pa.max()),
             "dissipated_mean_J": float(group.dissipated_J.mean()),
             "impacts_mean": float(group.impacts.mean()),
             "damage_index_mean": float(group.damage_index.mean())}
@@ -141,7 +141,7 @@ def _damage_summary(damage, episodes, model):
     out = {"episodes": len(episodes), "impacts": int(episodes.impact.sum()),
            "dissipated_J": float(damage.dissipated_J.sum()),
            "peak_force_max_N": float(damage.peak_force_N.max()),
-           "max_pressure_max_Pa": _finite(damage.max_pressure_Pa.max()),
+           **_pressure(damage.max_pressure_Pa.max()),
            "by_layer": by_layer, "bruise_model": None}
     if model is not None:
         out["bruise_model"] = model.model_dump()
@@ -198,10 +198,12 @@ def check_box_step(params, config, *, seed=0, dt=None):
                           box_step(config, dt))
 
 
-def _finite(x):
-    """A number for JSON: None where it is not finite (no pressure without the creep test)."""
-    x = float(x)
-    return x if np.isfinite(x) else None
+def _pressure(x):
+    """``max_pressure_max_Pa`` of summary.json: null with the reason without the creep
+    test (damage_tables leaves the pressures NaN)."""
+    return finite_or_null("max_pressure_max_Pa", float(x),
+                          "no creep test in params: the Hertz pressure needs the flesh's "
+                          "modulus and the specimen's geometry (docs/damage.md)")
 
 
 def _write_parquet(path, frame):
@@ -229,7 +231,7 @@ def _summary_stats(frame):
 
 
 def _write_json(path, doc):
-    write_atomic(path, json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    write_atomic(path, dump_json(doc))
 
 
 def fingerprint(params, config, seed, dt):

@@ -38,7 +38,7 @@ from peachcal.box.ensemble import box_tables, run_on_dask
 from peachcal.box.run import check_box_step
 from peachcal.box.scene import psd_profile
 from peachcal.errors import InputError
-from peachcal.files import write_atomic
+from peachcal.files import REASON_SUFFIX, dump_json, finite_or_null, write_atomic
 from peachcal.params import as_params, validate_params
 
 __all__ = ["INPUTS", "RELATIVE_RANGE", "run_sample", "run_sensitivity", "sensitivity_problem"]
@@ -167,12 +167,24 @@ def run_sensitivity(params, config, out_dir, *, samples, seed=0, ranges=None, wo
         raise InputError(f"{len(failed)} of {len(jobs)} box runs failed (first: run "
                          f"{failed[0]['replicate']}, {failed[0]['error']}); the indices need "
                          "every run")
-    indices = {}
+    indices, undefined = {}, {}
     for pct in PCTS:
         y = np.array([outputs[i][pct] for i in range(len(x))])
-        result = analyze.analyze(problem, y, calc_second_order=False, seed=seed)
-        indices[pct] = {name: {key: float(result[key][j]) for key in
-                               ("S1", "S1_conf", "ST", "ST_conf")}
+        if not np.all(np.isfinite(y)):  # the scene has no such contact (one layer)
+            indices[pct] = None
+            undefined[pct] = f"undefined: the scene has no {pct} contact"
+            continue
+        if not np.ptp(y) > 0:
+            indices[pct] = None
+            undefined[pct] = ("undefined: the output is the same in every run (no variance "
+                              "to apportion)")
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            result = analyze.analyze(problem, y, calc_second_order=False, seed=seed)
+        indices[pct] = {name: {k: v for key in ("S1", "S1_conf", "ST", "ST_conf")
+                               for k, v in finite_or_null(
+                                   key, float(result[key][j]),
+                                   "undefined: the bootstrap of too few samples").items()}
                         for j, name in enumerate(problem["names"])}
     doc = {"peachcal_version": __version__, "samples": samples, "runs": len(x),
            "seed": seed, "workers": workers if scheduler is None else None,
@@ -184,9 +196,10 @@ def run_sensitivity(params, config, out_dir, *, samples, seed=0, ranges=None, wo
                       for name, (lo, hi) in zip(problem["names"], problem["bounds"],
                                                 strict=True)},
            "indices": indices}
+    if undefined:
+        doc["indices" + REASON_SUFFIX] = undefined
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_atomic(out_dir / "sensitivity.json", json.dumps(doc, indent=2, allow_nan=False)
-                 + "\n")
+    write_atomic(out_dir / "sensitivity.json", dump_json(doc))
     if render is not None:
         for name, data in render(doc).items():
             write_atomic(out_dir / name, data)

@@ -28,6 +28,7 @@ there is no ``under_load_metrics``.
 """
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,7 @@ import pandas as pd
 from peachcal.box.measured import read_measured, with_position
 from peachcal.box.observable import observable, retardation_times
 from peachcal.errors import InputError
+from peachcal.files import finite_or_null
 from peachcal.paper import TOLERANCE_MM
 
 __all__ = ["BAND_ALPHA", "ensemble_fruit_scores", "ensemble_range_scores", "is_ensemble",
@@ -148,14 +150,21 @@ def per_fruit_metrics(sim, exp):
         pairs = e.merge(s[["layer", "position", "deformation_mm"]], on=["layer", "position"],
                         suffixes=("_exp", "_sim")).sort_values("deformation_mm_exp")
         x, y = pairs.deformation_mm_exp.to_numpy(), pairs.deformation_mm_sim.to_numpy()
+        if not len(x):
+            continue  # no measured position at a fruit of the run: nothing to compare
         diff = y - x
         ss_tot = float(np.sum((x - x.mean()) ** 2))
         r = np.corrcoef(x, y)[0, 1] if len(x) > 2 and np.std(y) > 0 and np.std(x) > 0 else np.nan
         metrics.setdefault(pct, {})[f"{duration:g}"] = {
             "n": len(x),
             "rmse_mm": float(np.sqrt(np.mean(diff**2))),
-            "r2": float(1 - np.sum(diff**2) / ss_tot) if ss_tot > 0 else None,
-            "r2_trend": None if not np.isfinite(r) else float(r**2),
+            **finite_or_null("r2", float(1 - np.sum(diff**2) / ss_tot) if ss_tot > 0
+                             else math.nan,
+                             "undefined: the measured values are all equal (no variance "
+                             "to explain)"),
+            **finite_or_null("r2_trend", float(r**2),
+                             "undefined: fewer than 3 pairs, or the measured or the "
+                             "simulated values are all equal"),
             "share_within_0.2mm": float(np.mean(np.abs(diff) <= TOLERANCE_MM)),
             "share_under_0.2mm": float(np.mean(diff < -TOLERANCE_MM)),
             "share_over_0.2mm": float(np.mean(diff > TOLERANCE_MM)),

@@ -13,6 +13,7 @@ import numpy as np
 
 from peachcal.dem import kernels
 from peachcal.dem.contact import ContactLaw, Material, auto_dt, combine, stability_dt
+from peachcal.errors import InputError
 
 __all__ = ["PackedScene", "Scene", "Wall"]
 
@@ -149,10 +150,14 @@ class Scene:
         return min([stability_dt(law, m) for law, m in self.contact_laws()] + [math.inf])
 
     def check_laws(self):
+        """Every contact law the integrator can take: series elements (k_inst, kn2/cn2,
+        c_flow) act through the main dashpot, so they need cn > 0 (an InputError, a
+        ValueError too; params.yaml's check names dem.cn.value before a scene is built)."""
         for law, _ in self.contact_laws():
             if not law.is_plain_kv and law.cn <= 0:
-                raise ValueError("series contact elements (k_inst, kn2/cn2, c_flow) need "
-                                 "cn > 0 on the main Kelvin–Voigt element")
+                raise InputError("series contact elements (k_inst, kn2/cn2, c_flow) need "
+                                 f"cn > 0 on the main Kelvin–Voigt element, got {law.cn!r}",
+                                 key="cn")
 
     def pack(self):
         return PackedScene(self)

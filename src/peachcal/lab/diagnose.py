@@ -43,6 +43,7 @@ from itertools import combinations
 import numpy as np
 
 from peachcal.errors import PeachcalWarning
+from peachcal.files import REASON_SUFFIX, finite_or_null
 from peachcal.lab.creep import chain_elements, chain_model
 from peachcal.lab.fit import EXTRA_TERMS, fit_creep, fit_friction, information_criteria, model_curve
 from peachcal.lab.noise import ar1_log_det, estimate_noise, prewhiten
@@ -261,12 +262,18 @@ def joint_information(fit, noise):
     sigma = (noise or {}).get("sigma") or fit.statistics["rmse"]
     jacobian = np.column_stack([prewhiten(c, test.t, phi) for c in columns]) / sigma
     values, vectors = np.linalg.eigh(jacobian.T @ jacobian)
-    weakest_sd = float(1 / np.sqrt(values[0])) if values[0] > 0 else float("inf")
+    weakest = {n: float(v) for n, v in zip(names, vectors[:, 0], strict=True) if abs(v) >= 0.3}
+    if values[0] > 0:
+        sd = {"weakest_sd": float(1 / np.sqrt(values[0]))}
+    else:  # the sd is infinite: written as null, with the reason (docs/formats.md)
+        sd = {"weakest_sd": None, "weakest_sd" + REASON_SUFFIX: (
+            f"singular: the Fisher information's smallest eigenvalue is {values[0]:.3g} "
+            f"(zero to round-off), so {' and '.join(weakest) or 'a combination'} cannot be "
+            "told apart on this test")}
     return {"model": _chain_name(fit, skip=("onset",)),
-            "identifiable": bool(weakest_sd <= UNIDENTIFIABLE_SD),
-            "weakest_sd": weakest_sd,
-            "weakest": {n: float(v) for n, v in zip(names, vectors[:, 0], strict=True)
-                        if abs(v) >= 0.3}}
+            "identifiable": bool(sd["weakest_sd"] is not None
+                                 and sd["weakest_sd"] <= UNIDENTIFIABLE_SD),
+            **sd, "weakest": weakest}
 
 
 def diagnose_creep(test, base=None):
@@ -433,13 +440,17 @@ def diagnose_friction(tests, base=None):
     fits = {}
     for effect, model in FRICTION_EFFECTS.items():
         fit = fit_friction(tests, model)
-        _, p_value, _ = fit.ols.compare_f_test(base.ols)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            _, p_value, _ = fit.ols.compare_f_test(base.ols)
         fits[effect] = fit
         diagnosis["candidates"][effect] = {
-            "model": model, "rmse": fit.statistics["rmse"], "p_value": float(p_value),
+            "model": model, "rmse": fit.statistics["rmse"],
+            **finite_or_null("p_value", float(p_value), "undefined: both fits leave no "
+                             "residual (the F statistic is 0 / 0)"),
             "bic_gain": base.statistics["bic"] - fit.statistics["bic"]}
     good = sorted((e for e, c in diagnosis["candidates"].items()
-                   if c["p_value"] < FRICTION_ALPHA and c["bic_gain"] > 0),
+                   if c["p_value"] is not None and c["p_value"] < FRICTION_ALPHA
+                   and c["bic_gain"] > 0),
                   key=lambda e: fits[e].statistics["bic"])
     if good:
         diagnosis["structured"] = True
@@ -502,12 +513,15 @@ def diagnose_load_levels(fits):
         return None
     centred = force - force.mean()
     trend = sm.OLS(k, sm.add_constant(centred)).fit()
-    p_value = float(trend.pvalues[1])
-    detected = p_value < LOAD_ALPHA
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p_value = float(trend.pvalues[1])
+    detected = bool(p_value < LOAD_ALPHA)
     before = float(np.sqrt(np.mean((k - k.mean()) ** 2)))
     after = float(np.sqrt(np.mean(trend.resid**2))) if detected else before
     return {"effects": ["nonlinear-stiffness"] if detected else [],
-            "loads_N": force.tolist(), "k_N_m": k.tolist(), "p_value": p_value,
+            "loads_N": force.tolist(), "k_N_m": k.tolist(),
+            **finite_or_null("p_value", p_value, "undefined: the same stiffness at every "
+                             "load, without scatter (the t statistic is 0 / 0)"),
             "before": {"model": "k independent of the load", "rmse_k": before},
             "after": {"model": "k linear in the load" if detected else
                       "k independent of the load", "rmse_k": after},

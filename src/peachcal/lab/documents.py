@@ -7,6 +7,7 @@ import math
 from datetime import UTC, datetime
 
 from peachcal import __version__
+from peachcal.files import REASON_SUFFIX
 from peachcal.lab.diagnose import diagnose_load_levels, one_load_level
 from peachcal.lab.fit import population_summary
 
@@ -34,6 +35,8 @@ def _specimen_entry(fit):
         "model": fit.model.name,
         "parameters": {name: p.to_dict() for name, p in fit.parameters.items()},
         "correlations": fit.correlations,
+        **({} if fit.correlations_reason is None else
+           {"correlations" + REASON_SUFFIX: fit.correlations_reason}),
         "statistics": fit.statistics,
         "converged": fit.converged,
         "load": {"force_N": test.nominal_force, "step": test.step_load,

@@ -15,6 +15,7 @@ import numpy as np
 import statsmodels.api as sm
 
 from peachcal.errors import FitError, InputError, PeachcalWarning
+from peachcal.files import REASON_SUFFIX
 from peachcal.lab import noise as _noise
 from peachcal.lab.creep import CREEP_MODELS, ParameterSpec, creep_response
 from peachcal.lab.projection import load_path, projected_start
@@ -74,6 +75,8 @@ class CreepFit:
     warnings: list = field(default_factory=list)
     extras: tuple = ()
     diagnosis: dict | None = None  # set by diagnose.diagnose_creep
+    #: why some correlations are null (undefined), or None
+    correlations_reason: str | None = None
 
 
 @dataclass(eq=False)
@@ -376,14 +379,18 @@ def _creep_report(test, spec, result, extras=()):
     parameters = {}
     for p in reported:
         lp = result.params[p.name]
-        parameters[p.name] = Param(float(lp.value), None if lp.stderr is None else
-                                   float(lp.stderr), p.unit)
-    correlations = {}
+        parameters[p.name] = Param(float(lp.value), _stderr(lp.stderr), p.unit)
+    correlations, undefined, why = {}, [], None
     names = [p.name for p in spec.fitted]
     for i, a in enumerate(names):
         for b in names[i + 1:]:
             r = (result.params[a].correl or {}).get(b)
-            correlations[f"{a},{b}"] = None if r is None else float(r)
+            correlations[f"{a},{b}"] = None if r is None or not np.isfinite(r) else float(r)
+            if r is not None and not np.isfinite(r):
+                undefined.append(f"{a},{b}")
+    if undefined:  # lmfit divides by a zero (or undefined) standard error
+        why = (f"{'; '.join(undefined)} undefined: a standard error is zero or not finite "
+               "(singular covariance)")
     # AIC and BIC of the least-squares criterion, the same for every model, so that the
     # diagnosis compares candidates on one footing: each fit estimates its own noise, and
     # a misfit that an AR(1) with phi -> 1 absorbs would otherwise score as well as the
@@ -402,8 +409,7 @@ def _creep_report(test, spec, result, extras=()):
     if gls_phi is not None:  # what the white-noise covariance said, for comparison
         statistics["noise"]["gls_phi"] = float(gls_phi)
         statistics["noise"]["ols_stderr"] = {
-            p.name: None if ols.params[p.name].stderr is None else
-            float(ols.params[p.name].stderr) for p in reported}
+            p.name: _stderr(ols.params[p.name].stderr) for p in reported}
     if not result.success:
         _warn(notes, f"{test.source}: the {spec.name} fit did not converge "
                      f"({result.message}); its values are unreliable")
@@ -427,12 +433,21 @@ def _creep_report(test, spec, result, extras=()):
     return CreepFit(test=test, model=spec, parameters=parameters, correlations=correlations,
                     statistics=statistics, converged=converged, message=str(result.message),
                     curve=curve, residual=residual, residual_tests=structure,
-                    moduli=moduli, warnings=notes, extras=tuple(extras))
+                    moduli=moduli, warnings=notes, extras=tuple(extras),
+                    correlations_reason=why)
+
+
+def _stderr(stderr):
+    """A standard error for the document: None where lmfit found none or one that is not
+    finite (a negative variance of a singular covariance)."""
+    return None if stderr is None or not np.isfinite(stderr) else float(stderr)
 
 
 def population_summary(fits):
-    """Mean, sd (n-1), cv of each parameter over specimens, and their correlation
-    (over the parameters all specimens share, when their models differ)."""
+    """Mean, sd (n-1), cv = sd / |mean| of each parameter over specimens, and their
+    correlation (over the parameters all specimens share, when their models differ).
+    A cv of a zero mean, and a correlation with a parameter that does not vary across
+    the specimens, are undefined: null, with a ``_reason`` beside them."""
     names = [name for name in fits[0].parameters if all(name in f.parameters for f in fits)]
     values = np.array([[f.parameters[name].value for name in names] for f in fits])
     n = len(fits)
@@ -440,16 +455,23 @@ def population_summary(fits):
     sd = values.std(axis=0, ddof=1) if n > 1 else np.full(len(names), np.nan)
     summary = {"n_specimens": n, "parameters": {}}
     for i, name in enumerate(names):
-        summary["parameters"][name] = {
-            "mean": float(mean[i]),
-            "sd": None if n < 2 else float(sd[i]),
-            "cv": None if n < 2 else float(sd[i] / mean[i]),
-            "unit": fits[0].parameters[name].unit,
-        }
+        entry = summary["parameters"][name] = {
+            "mean": float(mean[i]), "sd": None if n < 2 else float(sd[i]), "cv": None,
+            "unit": fits[0].parameters[name].unit}
+        if n >= 2 and mean[i] != 0:
+            entry["cv"] = float(sd[i] / abs(mean[i]))
+        elif n >= 2:
+            entry["cv" + REASON_SUFFIX] = "undefined: the mean is zero"
     if n >= 3:
-        corr = np.corrcoef(values, rowvar=False)
-        summary["correlation"] = {a: {b: float(corr[i, j]) for j, b in enumerate(names)}
-                                  for i, a in enumerate(names)}
+        constant = [name for i, name in enumerate(names) if not np.ptp(values[:, i]) > 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            corr = np.corrcoef(values, rowvar=False)
+        summary["correlation"] = {
+            a: {b: float(corr[i, j]) if np.isfinite(corr[i, j]) else None
+                for j, b in enumerate(names)} for i, a in enumerate(names)}
+        if constant:
+            summary["correlation" + REASON_SUFFIX] = (
+                f"undefined for {', '.join(constant)}: the same value in every specimen")
     return summary
 
 

@@ -57,8 +57,9 @@ def population_findings(diagnosis):
                     f" N) the stiffness changes with the load: nonlinear-stiffness, dk/dF = "
                     f"{slope['value']:.3g} ± {slope['stderr']:.2g} 1/m "
                     f"(p = {across['p_value']:.2g})")
-        return (f"across the load levels the stiffness does not change with the load "
-                f"(p = {across['p_value']:.2g})")
+        p = across.get("p_value")
+        return ("across the load levels the stiffness does not change with the load"
+                + (f" (p = {p:.2g})" if p is not None else ""))
     for twin in diagnosis.get("indistinguishable_with") or []:
         loads = twin.get("loads_N") or []
         at = f" (every specimen at {loads[0]:.3g} N)" if loads else ""
