@@ -1,4 +1,4 @@
-"""The velocity solve's preconditioner (kernels._factor_translations, _precondition):
+"""The velocity solve's preconditioner (kernels.solve.factor_translations, _precondition):
 exact when each body touches at most one body of a higher index (the columns of a
 box), symmetric positive definite where the dropped fill makes it approximate (a
 cycle, a body with two higher neighbours), and what it does to the CG iterations of
@@ -11,7 +11,7 @@ import pytest
 
 from peachcal.box.build import settled_box
 from peachcal.box.scene import load_scene
-from peachcal.dem import kernels
+from peachcal.dem.kernels import solve
 from peachcal.dem.run import Simulation
 from peachcal.files import shipped_data_dir
 from tests.population import calibrated_population
@@ -65,7 +65,7 @@ def _preconditioner(n_s, pairs, walls, seed):
     lower = np.zeros((n_slots, 9))
     ic_pairs, ic_bodies = np.zeros((n_slots, 3), np.int64), np.zeros(n_s, np.int64)
     ic_count = np.zeros(2, np.int64)
-    ok = kernels._factor_translations(H, n_s, mass, free, is_coupled, active, n_slots,
+    ok = solve.factor_translations(H, n_s, mass, free, is_coupled, active, n_slots,
                                       slot_a, slot_b, slot_wall, nrm, b_eff, cs_eff, in_ic,
                                       block, block_inv, lower, ic_pairs, ic_bodies, ic_count)
     assert ok
@@ -76,7 +76,7 @@ def _preconditioner(n_s, pairs, walls, seed):
     for col, k in enumerate(translations):
         r = np.zeros(n_dof)
         r[k] = 1.0
-        kernels._precondition(r, z, n_dof, inv_diag, True, block_inv, lower, ic_pairs,
+        solve._precondition(r, z, n_dof, inv_diag, True, block_inv, lower, ic_pairs,
                               ic_bodies, ic_count)
         p_inv[:, col] = z[translations]
     a_tt = _translational_matrix(n_s, mass, slot_a, slot_b, slot_wall, nrm, b_eff, cs_eff)

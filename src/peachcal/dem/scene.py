@@ -243,12 +243,14 @@ class PackedScene:
         self.n_events = np.zeros(1, np.int64)
         #: energy scale [J]: the fruits' weight times the largest radius
         self.energy_scale = float(np.sum(self.mass) * 9.80665 * np.max(self.radius))
+        #: the step's own arrays, allocated once for the scene (kernels.layout.Workspace)
+        self.workspace = kernels.workspace(n, nw, ns, len(self.laws))
         self.kernel_inputs = self._kernel_inputs()
 
     def _kernel_inputs(self):
-        """The kernel's inputs, grouped (kernels.Bodies, Walls, Laws, Slots, Clock): views
-        of this object's arrays, built here only. A new kernel input goes into one group
-        here and into the unpacking at the top of kernels.advance."""
+        """The kernel's inputs, grouped (kernels.Bodies, Walls, Laws, Slots, Clock,
+        Damage, and the workspace): views of this object's arrays, built here only. A
+        new kernel input goes into one group here and into kernels.layout's record."""
         return (
             kernels.Bodies(self.pos, self.vel, self.angvel, self.radius, self.mass,
                            self.inertia, self.free, self.ext_force),
@@ -261,6 +263,7 @@ class PackedScene:
             kernels.Clock(self.time, self.gravity, self.u_prev, self.energy, self.counters),
             kernels.Damage(self.dissipated, self.apart, self.episode, self.events,
                            self.n_events),
+            self.workspace,
         )
 
     def fill_streams(self, t):
@@ -378,4 +381,5 @@ class PackedScene:
 
 
 def _law_row(law: ContactLaw):
-    return [law.kn, law.cn, law.ks, law.cs, law.mu, law.k_inst, law.kn2, law.cn2, law.c_flow]
+    """The law table's row of a contact law, in kernels.LAW_FIELDS order."""
+    return [getattr(law, name) for name in kernels.LAW_FIELDS]
