@@ -161,3 +161,17 @@ def test_input_error_message_pickles_and_is_a_value_error():
     back = pickle.loads(pickle.dumps(err))
     assert str(back) == str(err) and back.row == 7
     assert str(InputError("bad")) == "<input>: bad"
+
+
+def test_an_argument_named_in_an_error_is_spelled_by_the_caller():
+    err = InputError("`dt` must be positive, got 0.0 (or leave out `dt`)", argument="dt")
+    assert str(err) == "<input> [dt]: dt must be positive, got 0.0 (or leave out dt)"
+    assert err.spelled({"dt": "--dt"}) == ("<input> [--dt]: --dt must be positive, got 0.0 "
+                                           "(or leave out --dt)")
+    back = pickle.loads(pickle.dumps(err))
+    assert back.argument == "dt" and back.spelled({"dt": "--dt"}) == err.spelled({"dt": "--dt"})
+    # a key, where there is one, is shown instead of the argument
+    keyed = InputError("`calibrate_on` 700 s is not measured", file="m.csv", key="duration_s",
+                       argument="calibrate_on")
+    assert keyed.spelled({"calibrate_on": "--calibrate-on"}) == (
+        "m.csv [duration_s]: --calibrate-on 700 s is not measured")

@@ -1,9 +1,12 @@
 """Error and warning classes.
 
-Every error the user can cause is an :class:`InputError`; the CLI prints
-``str(exc)`` on one line and exits with status 2. Implausible but usable values
-raise a :class:`PeachcalWarning` and are never silently corrected.
+Every error the user can cause is an :class:`InputError`; the CLI prints it on one
+line (the arguments it names spelled as the command's options) and exits with status
+2. Implausible but usable values raise a :class:`PeachcalWarning` and are never
+silently corrected.
 """
+
+import re
 
 __all__ = ["FitError", "InputError", "PeachcalError", "PeachcalWarning", "SimulationError"]
 
@@ -13,23 +16,44 @@ class PeachcalError(Exception):
 
 
 class InputError(PeachcalError, ValueError):
-    """Bad input: names the file, the row (1-based line number) and the key."""
+    """Bad input: names the file, the row (1-based line number) and the key.
 
-    def __init__(self, reason, *, file=None, row=None, key=None):
+    ``key`` is where in a document or table the value is (``dem.cn.value``, a column);
+    ``argument``, for a value a function was given rather than read, the name of that
+    argument (``dt``), shown when there is no key. A reason names the arguments it
+    speaks of in backquotes (``"`replicates` must be 1 or more"``): ``str`` prints them
+    bare, and :meth:`spelled` lets a caller that took them under other names (the
+    command line's options) print its own.
+    """
+
+    def __init__(self, reason, *, file=None, row=None, key=None, argument=None):
         super().__init__(reason)
         self.reason, self.file, self.row, self.key = reason, file, row, key
+        self.argument = argument
+
+    def spelled(self, names=None):
+        """The one-line message with each argument spelled as ``names`` ({argument:
+        spelling}) has it; an argument not in ``names`` keeps its own name."""
+        names = names or {}
+        where = ":".join(str(p) for p in (self.file, self.row) if p is not None)
+        key = self.key or (names.get(self.argument, self.argument) if self.argument else None)
+        reason = _ARGUMENT.sub(lambda m: names.get(m[1], m[1]), str(self.reason))
+        return f"{where or '<input>'}{f' [{key}]' if key else ''}: {reason}"
 
     def __str__(self):
-        where = ":".join(str(p) for p in (self.file, self.row) if p is not None)
-        key = f" [{self.key}]" if self.key else ""
-        return f"{where or '<input>'}{key}: {self.reason}"
+        return self.spelled()
 
     def __reduce__(self):
-        return _rebuild, (type(self), self.reason, self.file, self.row, self.key)
+        return _rebuild, (type(self), self.reason, self.file, self.row, self.key,
+                          self.argument)
 
 
-def _rebuild(cls, reason, file, row, key):
-    return cls(reason, file=file, row=row, key=key)
+#: an argument named in a reason
+_ARGUMENT = re.compile(r"`([A-Za-z_]\w*)`")
+
+
+def _rebuild(cls, reason, file, row, key, argument=None):
+    return cls(reason, file=file, row=row, key=key, argument=argument)
 
 
 class FitError(PeachcalError, RuntimeError):
