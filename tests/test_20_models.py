@@ -15,9 +15,10 @@ PAPER = {"k": 1044.0, "b": 38750.0}
 
 
 def test_the_command_line_offers_every_creep_model():
-    from peachcal.cli import CREEP_MODEL_NAMES
+    from peachcal.cli import main
 
-    assert CREEP_MODEL_NAMES == tuple(CREEP_MODELS)
+    model = next(p for p in main.commands["fit-creep"].params if p.name == "model")
+    assert model.type.choices == (*CREEP_MODELS, "auto")
 
 
 def test_model_names_are_the_interface():

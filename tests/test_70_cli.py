@@ -134,3 +134,19 @@ def test_demo_writes_its_folder(tmp_path):
         assert (tmp_path / "demo" / "truck_run" / name).is_file()
     assert "## Transport: the box packed, on a truck" in report
     assert "truck_run/damage_map.png" in report
+
+
+def test_the_library_arguments_are_spelled_as_the_commands_options():
+    from peachcal.cli import main
+    from peachcal.cli.errors import option_names
+    from peachcal.errors import InputError
+
+    names = option_names(main.commands["ensemble"])
+    assert names["replicates"] == "--replicates" and names["out_dir"] == "--out"
+    assert names["resume"] == names["resume_dir"] == "--resume"
+    assert names["params_file"] == "PARAMS"
+    err = InputError("`replicates` 1 with `resume`: it may grow, not shrink",
+                     argument="replicates")
+    assert err.spelled(names) == ("<input> [--replicates]: --replicates 1 with --resume: it "
+                                  "may grow, not shrink")
+    assert option_names(main.commands["close-loop"])["before_run"] == "--before-run"

@@ -151,7 +151,7 @@ def test_creep_flow_viscosity_maps_the_specimen_onto_the_contact(params):
 def test_bad_calibration_durations_and_before_runs(tmp_path, params, config, write):
     path = write("m.csv", "# measured_after_s: 86400\nduration_s,pct,layer,position,"
                  "deformation_mm\n600,PCT1,1,1,0.2\n900,PCT1,1,1,0.3\n")
-    with pytest.raises(InputError, match="--calibrate-on 700"):
+    with pytest.raises(InputError, match="calibrate_on 700"):
         close_loop(params, path, config, tmp_path / "out", calibrate_on=[700.0])
     with pytest.raises(InputError, match="before run has no snapshot"):
         run_box(params, config.__class__(**{**config.__dict__, "snapshots": [600.0]}),
@@ -208,7 +208,7 @@ def test_before_runs_and_positions_are_checked_before_any_run(tmp_path, params, 
                                                               write):
     path = _measured(tmp_path, params, config, "flow", c_flow=TRUE_C_FLOW, noise=0.03)
     run_box(params, config, tmp_path / "out" / "kv", seed=3)
-    with pytest.raises(InputError, match="inside --out"):
+    with pytest.raises(InputError, match="inside out_dir"):
         close_loop(params, path, config, tmp_path / "out", before_run=tmp_path / "out" / "kv")
     with pytest.raises(InputError, match=r"\[seed\]"):
         close_loop(params, path, config, tmp_path / "other", seed=4,

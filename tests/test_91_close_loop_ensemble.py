@@ -165,9 +165,9 @@ def test_bad_ensemble_options_fail_before_any_run(tmp_path, params, data_dir, wr
     path = write("m.csv", "# measured_after_s: 86400\nduration_s,pct,layer,position,"
                  "deformation_mm\n300,PCT1,1,1,0.2\n450,PCT1,1,1,0.3\n")
     config = _config(data_dir)
-    with pytest.raises(InputError, match="--replicates must be 2 or more"):
+    with pytest.raises(InputError, match="replicates must be 2 or more"):
         close_loop(params, path, config, tmp_path / "out", replicates=1)
-    with pytest.raises(InputError, match="--before-run is one box run"):
+    with pytest.raises(InputError, match="before_run is one box run"):
         close_loop(params, path, config, tmp_path / "out", replicates=2,
                    before_run=tmp_path / "run")
     lonely = {**params, "creep": {k: v for k, v in params["creep"].items()

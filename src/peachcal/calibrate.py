@@ -145,7 +145,7 @@ def specimen_from_params(params):
     paper's (12 x 10 mm cylinder; 1032 kg/m^3), warned about and recorded."""
     p = as_params(params)
     if p.creep is None:
-        raise InputError("no creep section: run fit-creep --out first", key="creep")
+        raise InputError("no creep section: write one with fit-creep first", key="creep")
     entries = p.creep.entries
     first = entries[0]
     where = "creep.specimens.0" if p.creep.specimens else "creep"
@@ -175,7 +175,10 @@ def specimen_from_params(params):
 
 
 def calibrate_dem(params, *, dt=None, target=TARGET_RMSE_REL, max_evaluations=200):
-    """Iterate the DEM inputs until the DEM creep curve overlays the fitted curve."""
+    """Iterate the DEM inputs until the DEM creep curve overlays the fitted curve;
+    ``dt``: the step of the calibration runs [s] (default: the test / 30000)."""
+    if dt is not None and not dt > 0:
+        raise InputError(f"`dt` must be positive, got {dt!r}", argument="dt")
     start = wallclock.perf_counter()
     params = as_params(params)
     specimen, _ = specimen_from_params(params)

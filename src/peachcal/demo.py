@@ -76,7 +76,7 @@ def run_demo(out_dir, data_dir=None):
     """Run the pipeline on the shipped data and write the demo folder; returns a summary."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
-        raise InputError("--out names a file, expected a folder", file=out_dir)
+        raise InputError("names a file, expected a folder", file=out_dir)
     lab = LabPipeline(data_dir)
     data, params, calibration = lab.data, lab.params, lab.calibration
     creep_fits, friction_fit = lab.creep_fits, lab.friction_fit

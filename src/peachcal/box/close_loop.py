@@ -37,7 +37,7 @@ like-for-like one (``before``).
    duration, in sample (calibration durations) and out of sample (the others),
    with the paper's metrics; what the after-residual still shows (``remaining``).
 
-Ensembles (``replicates``, ``--replicates N``). The before, probe and after runs are
+Ensembles (``replicates`` N). The before, probe and after runs are
 then ensembles of N boxes (box.ensemble.run_ensemble, on Dask), each replicate drawing
 its fruits' materials from the creep population (``vary: population``) from the same
 seed in every stage: replicate r's before, probe and after boxes hold the same fruits
@@ -78,7 +78,7 @@ import numpy as np
 import pandas as pd
 
 from peachcal import __version__
-from peachcal.box.ensemble import dask_client, run_ensemble
+from peachcal.box.ensemble import dask_client, local_workers, run_ensemble
 from peachcal.box.flow import (
     creep_flow_viscosity,
     fit_scale,
@@ -130,7 +130,7 @@ def _check_durations(measured, calibrate_on, path):
     calibrate_on = sorted(float(d) for d in calibrate_on)
     for d in calibrate_on:
         if not any(np.isclose(d, m) for m in durations):
-            raise InputError(f"--calibrate-on {d:g} s is not a measured duration "
+            raise InputError(f"`calibrate_on` {d:g} s is not a measured duration "
                              f"({', '.join(f'{m:g}' for m in durations)} s)", file=path,
                              key="duration_s")
     calibrate_on = [m for m in durations if any(np.isclose(m, d) for d in calibrate_on)]
@@ -165,14 +165,20 @@ def close_loop(params, measured_path, config, out_dir, *, seed=0, calibrate_on=N
     if as_params(params).dem is None:
         raise InputError("no dem section: run calibrate-dem first", key="dem")
     if replicates is not None:
-        _check_ensemble(replicates, workers, params, before_run)
+        _check_ensemble(replicates, params, before_run)
+        if client is None:
+            workers = local_workers(workers, scheduler)
+    for name, value in (("workers", workers), ("scheduler", scheduler)):
+        if replicates is None and value is not None:
+            raise InputError(f"`{name}` runs the replicates of `replicates`: give "
+                             "`replicates` N too", argument=name)
     config = copy.deepcopy(config)
     config.snapshots = durations
     if replicates is not None:
         config.material = "per-fruit"  # what each replicate draws (ENSEMBLE_VARY)
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
-        raise InputError("--out names a file, expected a folder", file=out_dir)
+        raise InputError("names a file, expected a folder", file=out_dir)
     if kind == "per-fruit":
         _check_positions(measured, config, measured_path)
     if before_run is not None:
@@ -213,22 +219,20 @@ def close_loop(params, measured_path, config, out_dir, *, seed=0, calibrate_on=N
     return doc
 
 
-def _check_ensemble(replicates, workers, params, before_run):
+def _check_ensemble(replicates, params, before_run):
     """The ensemble's options, before any run: 2 or more replicates (a spread needs two),
-    1 or more workers, no single before run, a creep population to draw from."""
+    no single before run, a creep population to draw from."""
     if (isinstance(replicates, bool) or not isinstance(replicates, int | np.integer)
             or replicates < 2):
-        raise InputError(f"--replicates must be 2 or more (the spread of c_flow over the "
-                         f"replicates needs two), got {replicates!r}", key="replicates")
-    if workers is not None and not workers >= 1:
-        raise InputError(f"--workers must be 1 or more, got {workers!r}", key="workers")
+        raise InputError(f"`replicates` must be 2 or more (the spread of c_flow over the "
+                         f"replicates needs two), got {replicates!r}", argument="replicates")
     if before_run is not None:
-        raise InputError("--before-run is one box run, and --replicates runs the before "
-                         "model as an ensemble: give one of the two", key="before_run")
+        raise InputError("`before_run` is one box run, and `replicates` runs the before "
+                         "model as an ensemble: give one of the two", argument="before_run")
     creep = as_params(params).creep
     population = creep.population if creep is not None else None
     if population is None or population.n_specimens < 3:
-        raise InputError("--replicates draws each fruit's material from the creep "
+        raise InputError("`replicates` draws each fruit's material from the creep "
                          "population, which needs 3 or more specimens (fit-creep with "
                          "several files)", key="creep.population")
 
@@ -262,10 +266,10 @@ def _check_positions(measured, config, path):
 
 
 def _check_before_run(before_run, out_dir, durations, config, seed):
-    """A reusable before run: outside --out, complete, with the measured snapshots and
+    """A reusable before run: outside ``out_dir``, complete, with the measured snapshots and
     the scene and seed of this loop."""
     if before_run.resolve().is_relative_to(out_dir.resolve()):
-        raise InputError("the before run lies inside --out, which close-loop replaces",
+        raise InputError("the before run lies inside `out_dir`, which close-loop replaces",
                          file=before_run)
     for name in ("deformations.csv", "fruits.csv", "summary.json"):
         if not (before_run / name).is_file():
@@ -286,7 +290,7 @@ def _check_before_run(before_run, out_dir, durations, config, seed):
             node = (node or {}).get(part)
         if node != value:
             raise InputError(f"the before run has {key} = {node!r}, this loop {value!r}: "
-                             "rerun without --before-run", file=before_run / "summary.json",
+                             "rerun without `before_run`", file=before_run / "summary.json",
                              key=key)
     return before_run
 

@@ -38,7 +38,7 @@ number of replicates beyond one band's values (8 bytes per fruit and replicate).
 
 Output (docs/formats.md): ``ensemble.json`` (the inputs, ``quantiles`` per PCT and
 snapshot over every fruit of every replicate: q05, q25, q50, q75, q95, min, max, mean,
-sd in mm), ``ensemble_inputs.json`` (what ``--resume`` reads: the params document, the
+sd in mm), ``ensemble_inputs.json`` (what a resume reads: the params document, the
 scene file and its hash, the options), ``deformations.parquet/``, ``deformations.csv``
 (the run folder's columns plus ``replicate``) and the figures a ``render`` hook gives.
 """
@@ -48,6 +48,7 @@ import hashlib
 import io
 import json
 import math
+import os
 import shutil
 import tempfile
 import time as wallclock
@@ -64,16 +65,17 @@ import pyarrow.parquet as pq
 
 from peachcal import __version__
 from peachcal.box.run import check_box_step, read_record, recorded_scene, run_box
+from peachcal.box.scene import scene_config
 from peachcal.errors import InputError
-from peachcal.files import dump_json, finite_or_null, open_atomic, write_atomic
+from peachcal.files import default_scene, dump_json, finite_or_null, open_atomic, write_atomic
 from peachcal.params import load_params, validate_params
 from peachcal.units import SUFFIX_TO_SI
 
 __all__ = ["ENSEMBLE_RECORD", "PARTS", "QUANTILES", "VARY", "box_tables", "dask_client",
-           "deformation_parts", "ensemble_quantiles", "ensemble_record",
-           "read_ensemble_record", "replicate_done", "replicate_inputs", "replicate_seeds",
-           "replicate_table", "run_ensemble", "run_on_dask", "run_replicate",
-           "store_replicate", "write_deformations_csv"]
+           "deformation_parts", "ensemble_quantiles", "ensemble_record", "local_workers",
+           "new_ensemble", "read_ensemble_record", "replicate_done", "replicate_inputs",
+           "replicate_seeds", "replicate_table", "resume_ensemble", "run_ensemble",
+           "run_on_dask", "run_replicate", "store_replicate", "write_deformations_csv"]
 
 #: what a replicate may draw
 VARY = ("population", "diameters", "uncertainty")
@@ -83,7 +85,7 @@ QUANTILES = {"q05": 0.05, "q25": 0.25, "q50": 0.5, "q75": 0.75, "q95": 0.95}
 UNCERTAIN = ("kn", "cn", "c_flow")
 #: the folder of the per-fruit table: one Parquet file per replicate
 PARTS = "deformations.parquet"
-#: the ensemble folder's record of its inputs (what --resume reads)
+#: the ensemble folder's record of its inputs (what a resume reads)
 ENSEMBLE_RECORD = "ensemble_inputs.json"
 RECORD_KEYS = ("params_file", "scene_file", "replicates", "vary", "seed", "snapshots",
                "settle", "dt")
@@ -99,8 +101,8 @@ def replicate_seeds(seed, n):
 def _check_vary(vary):
     unknown = [v for v in vary if v not in VARY]
     if unknown:
-        raise InputError(f"unknown --vary {unknown[0]!r}: choose from {', '.join(VARY)}",
-                         key="vary")
+        raise InputError(f"unknown `vary` {unknown[0]!r}: choose from {', '.join(VARY)}",
+                         argument="vary")
 
 
 def _draw_inputs(dem, rng):
@@ -282,7 +284,7 @@ def write_deformations_csv(deformations, path):
             header = False
 
 
-# -- what --resume reads --------------------------------------------------------------
+# -- what a resume reads --------------------------------------------------------------
 
 def _canonical(doc):
     return json.dumps(doc, sort_keys=True, default=str)
@@ -326,14 +328,61 @@ def read_ensemble_record(out_dir, params_file=None):
                   if _canonical(given.get(key)) != _canonical(recorded.get(key))]
         if differ:
             raise InputError(f"differs from the params the ensemble in {out_dir} was run "
-                             f"with ({record['params_file']}): resume without PARAMS, or "
-                             "start a new ensemble with --out", file=params_file,
+                             f"with ({record['params_file']}): resume without "
+                             "`params_file`, or start a new ensemble in another folder",
+                             file=params_file,
                              key=differ[0])
     params = validate_params(recorded, f"{path} (params)")
     config = recorded_scene(record, path, "ensemble")
     config.snapshots, config.settle = list(record["snapshots"]), record["settle"]
     return record, params, config
 
+
+
+def new_ensemble(params_file, scene_file=None, *, replicates=20, vary=("population",),
+                 snapshots=None, settle=None, seed=0, dt=None):
+    """The :func:`run_ensemble` arguments of a new ensemble (params, config, replicates,
+    vary, seed, dt and the ``record`` to write): the params file read, the scene file
+    (None: the shipped one) with ``snapshots`` and ``settle`` [s]
+    (:func:`box.scene.scene_config`)."""
+    params = load_params(params_file)
+    scene_file = Path(default_scene() if scene_file is None else scene_file)
+    config = scene_config(scene_file, snapshots=snapshots, settle=settle)
+    vary = tuple(vary)
+    record = ensemble_record(params, params_file, scene_file, config, replicates=replicates,
+                             vary=vary, seed=seed, dt=dt)
+    return {"params": params, "config": config, "replicates": replicates, "vary": vary,
+            "seed": seed, "dt": dt, "resume": False, "record": record}
+
+
+def resume_ensemble(out_dir, params_file=None, *, replicates=None):
+    """The :func:`run_ensemble` arguments that complete the ensemble in ``out_dir``: the
+    params and options of its record (:func:`read_ensemble_record`; ``params_file``, if
+    given, must be the recorded params). ``replicates`` (None: the recorded number) may
+    grow the ensemble, not shrink it: replicate i is seeded by child i whatever their
+    number, so the new ones extend it as if it had been started with them; the grown
+    record is written with them."""
+    inputs, params, config = read_ensemble_record(out_dir, params_file)
+    record = None
+    if replicates is None:
+        replicates = inputs["replicates"]
+    elif replicates < inputs["replicates"]:
+        raise InputError(f"`replicates` {replicates} with `resume`: the ensemble has "
+                         f"{inputs['replicates']}; it may grow, not shrink",
+                         argument="replicates")
+    else:
+        record = {**inputs, "replicates": replicates}
+    return {"params": params, "config": config, "replicates": replicates,
+            "vary": tuple(inputs["vary"]), "seed": inputs["seed"], "dt": inputs["dt"],
+            "resume": True, "record": record}
+
+
+def local_workers(workers=None, scheduler=None):
+    """The worker processes of a local cluster: ``workers`` (checked: 1 or more), by
+    default all cores; None with a ``scheduler`` (its cluster has its own)."""
+    if workers is not None and not workers >= 1:
+        raise InputError(f"`workers` must be 1 or more, got {workers!r}", argument="workers")
+    return workers or (None if scheduler else os.cpu_count() or 1)
 
 # -- running ---------------------------------------------------------------------------
 
@@ -430,13 +479,14 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
     """
     params = validate_params(params, "params")
     if replicates < 1:
-        raise InputError("--replicates must be 1 or more", key="replicates")
+        raise InputError(f"`replicates` must be 1 or more, got {replicates}",
+                         argument="replicates")
     vary = tuple(vary)
     _check_vary(vary)
     if "population" in vary:
         pop = (params.get("creep") or {}).get("population")
         if not pop or pop.get("n_specimens", 0) < 3:
-            raise InputError("--vary population needs a creep population of 3 or more "
+            raise InputError("`vary` population needs a creep population of 3 or more "
                              "specimens (fit-creep with several files)",
                              key="creep.population")
     out_dir = Path(out_dir)

@@ -22,17 +22,17 @@ import pandas as pd
 from peachcal import __version__
 from peachcal.box.build import build_box, excitation_stream
 from peachcal.box.damage import compliance_share, damage_tables
-from peachcal.box.scene import BruiseModel, load_scene
+from peachcal.box.scene import BruiseModel, load_scene, scene_config
 from peachcal.dem.run import Simulation
 from peachcal.errors import InputError
-from peachcal.files import dump_json, finite_or_null, write_atomic
-from peachcal.params import as_params, validate_params
+from peachcal.files import default_scene, dump_json, finite_or_null, write_atomic
+from peachcal.params import as_params, load_params, validate_params
 from peachcal.transport.profiles import sine_grms_g
 from peachcal.transport.synthesis import AXES, survey
 from peachcal.units import G0
 
 __all__ = ["RUN_RECORD", "box_step", "check_box_step", "check_stream_step", "deformations",
-           "fingerprint", "read_run_record", "run_box", "run_record"]
+           "fingerprint", "new_run", "read_run_record", "run_box", "run_record"]
 
 
 def _share(k_self, k_other):
@@ -184,18 +184,20 @@ def check_stream_step(scene, dt):
 
 
 def box_step(config, dt=None):
-    """The step of a box run [s]: ``dt`` when given (the command line's --dt), else the
+    """The step of a box run [s]: ``dt`` when given (checked: positive), else the
     scene's run.dt_s (None: automatic)."""
+    if dt is not None and not dt > 0:
+        raise InputError(f"`dt` must be positive, got {dt!r}", argument="dt")
     return dt if dt is not None else config.dt
 
 
 def check_box_step(params, config, *, seed=0, dt=None):
-    """check_stream_step for the box of ``config`` at :func:`box_step`, before any box
+    """:func:`box_step` and check_stream_step for the box of ``config``, before any box
     runs: a command that runs many boxes (ensemble, sensitivity) refuses a step the
     signal cannot take once, instead of every run failing on the cluster."""
+    step = box_step(config, dt)
     if config.excitation == "psd":
-        check_stream_step(build_box(config, params, seed, vibrating=True)[0],
-                          box_step(config, dt))
+        check_stream_step(build_box(config, params, seed, vibrating=True)[0], step)
 
 
 def _pressure(x):
@@ -273,7 +275,7 @@ def _load_checkpoint(run_dir, key):
     return meta, arrays
 
 
-#: the inputs of a run, kept in its folder so that --resume needs nothing else
+#: the inputs of a run, kept in its folder so that a resume needs nothing else
 RUN_RECORD = "run.json"
 RECORD_KEYS = ("params", "scene_file", "scene_sha256", "seed", "dt", "snapshots_s",
                "settle_s", "peachcal_version")
@@ -286,6 +288,18 @@ def run_record(params, scene_file, config, *, seed, dt):
             "scene_sha256": hashlib.sha256(scene_file.read_bytes()).hexdigest(),
             "seed": seed, "dt": dt, "snapshots_s": list(config.snapshots),
             "settle_s": config.settle, "peachcal_version": __version__}
+
+
+def new_run(params_file, scene_file=None, *, snapshots=None, settle=None, seed=0, dt=None):
+    """(params, config, record) of a new box run: the params file read, the scene file
+    (None: the shipped one) with ``snapshots`` and ``settle`` [s]
+    (:func:`box.scene.scene_config`), ``dt`` [s] checked, and the run.json to write
+    (:func:`run_record`). What :func:`run_box` takes."""
+    params = load_params(params_file)
+    scene_file = default_scene() if scene_file is None else scene_file
+    config = scene_config(scene_file, snapshots=snapshots, settle=settle)
+    box_step(config, dt)
+    return params, config, run_record(params, scene_file, config, seed=seed, dt=dt)
 
 
 def read_record(folder, name, keys, *, kind, folder_label, owner):

@@ -12,7 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from peachcal import paper
 from peachcal.errors import InputError
-from peachcal.files import read_yaml
+from peachcal.files import default_scene, read_yaml
 from peachcal.lab.load import read_table
 from peachcal.params import input_error
 from peachcal.transport.profiles import named_profile, read_psd_file
@@ -22,7 +22,7 @@ from peachcal.transport.profiles import named_profile, read_psd_file
 MIN_SAMPLES_PER_PERIOD = 2.56
 
 __all__ = ["BoxConfig", "BruiseModel", "SceneFile", "load_scene", "psd_profile",
-           "read_acceleration_trace"]
+           "read_acceleration_trace", "scene_config"]
 
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -206,7 +206,7 @@ class BoxConfig:
     packed_overlap_share: float = 1e-3
     ks_over_kn: float | None = None
     cs_over_cn: float | None = None
-    #: the time step [s] (None: automatic; the command line's --dt wins)
+    #: the time step [s] (None: automatic; a run's ``dt`` argument wins)
     dt: float | None = None
     #: the bruise model (BruiseModel's fields) or None
     bruise_model: dict | None = None
@@ -308,6 +308,27 @@ def load_scene(path):
                              f"profile's {profile.band[1]:g} Hz: at least "
                              f"{MIN_SAMPLES_PER_PERIOD:g} samples per period ({lowest:g} Hz)",
                              file=path, key="excitation.sample_rate_Hz")
+    return config
+
+
+def scene_config(scene_file=None, *, snapshots=None, settle=None, material=None,
+                 diameters=None):
+    """The :class:`BoxConfig` of ``scene_file`` (None: the shipped
+    ``data/scenes/pinto2018.yaml``) with, where given, its ``run.snapshots_s`` replaced
+    by ``snapshots`` (a list of times [s]), its ``run.settle_s`` by ``settle`` [s], its
+    ``fruit.material`` by ``material`` and its ``fruit.diameters`` by ``diameters``;
+    InputError names the argument."""
+    config = load_scene(default_scene() if scene_file is None else scene_file)
+    if snapshots:
+        config.snapshots = list(snapshots)
+    if settle is not None:
+        if settle < 0:
+            raise InputError(f"`settle` must be >= 0, got {settle!r}", argument="settle")
+        config.settle = settle
+    if material:
+        config.material = material
+    if diameters:
+        config.diameters = diameters
     return config
 
 

@@ -83,7 +83,7 @@ def sensitivity_problem(params, config, ranges=None):
     unknown = [name for name in ranges if name not in INPUTS]
     if unknown:
         raise InputError(f"unknown sensitivity input {unknown[0]!r}: choose from "
-                         f"{', '.join(INPUTS)}", key="ranges")
+                         f"{', '.join(INPUTS)}", argument="ranges")
     nominal = _nominal(params, config)
     names = [n for n in INPUTS if nominal[n] is not None and nominal[n] > 0]
     for name in ranges:
@@ -92,7 +92,7 @@ def sensitivity_problem(params, config, ranges=None):
             why = (f"a {config.excitation} excitation has no {name}" if excitation
                    else f"the params give no {name}")
             raise InputError(f"sensitivity input {name!r} does not act here ({why}); the "
-                             f"inputs here: {', '.join(names)}", key="ranges")
+                             f"inputs here: {', '.join(names)}", argument="ranges")
     bounds = []
     for name in names:
         s = ranges.get(name, RELATIVE_RANGE)
@@ -147,8 +147,8 @@ def run_sensitivity(params, config, out_dir, *, samples, seed=0, ranges=None, wo
 
     params = validate_params(params, "params")
     if samples < 2 or samples & (samples - 1):
-        raise InputError(f"--samples must be a power of 2 (Sobol' sequence), 2 or more, got "
-                         f"{samples}", key="samples")
+        raise InputError(f"`samples` must be a power of 2 (Sobol' sequence), 2 or more, got "
+                         f"{samples}", argument="samples")
     problem, nominal = sensitivity_problem(params, config, ranges)
     # the nominal box's step (an automatic one that an input's range pushes below the
     # sample period still fails that run, reported with the others)
