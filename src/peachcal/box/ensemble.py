@@ -319,7 +319,7 @@ def read_ensemble_record(out_dir, params_file=None):
         named = Path(record["params_file"])
         if not named.is_file() and params_file is None:
             raise InputError(f"the ensemble's params file {named} is gone: restore it, or "
-                             "give it as PARAMS", file=path, key="params_file")
+                             "give it as `params_file`", file=path, key="params_file")
         recorded = load_params(named) if named.is_file() else None
     if params_file is not None:
         given = load_params(params_file)
