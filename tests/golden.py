@@ -36,6 +36,7 @@ import llvmlite.binding as llvm
 import numba
 import numpy as np
 
+from peachcal.dem import kernels
 from peachcal.dem.builders import PAPER_FRUIT, box_walls, fruit_box
 from peachcal.dem.contact import Material
 from peachcal.dem.run import Simulation
@@ -129,14 +130,19 @@ SCENES = {"paper_box": paper_box, "packed_truck": packed_truck,
 
 def run(name):
     """The end state of scene ``name`` after its calls (FIELDS, and the ended episodes
-    as ``episodes``)."""
+    as ``episodes``). The slots' fields are laid out by key, every pair of spheres and
+    every sphere and wall, whether the engine made a slot for it or not."""
     scene, dt = SCENES[name]()
     sim = Simulation(scene, dt=dt)
     n_calls, steps = CALLS[name]
     for _ in range(n_calls):
         sim.step(steps)
-    state = {field: getattr(sim.packed, field).copy() for field in FIELDS}
-    state["episodes"] = sim.episodes(open_too=True)
+    packed = sim.packed
+    state = {field: packed.by_key(field) if field in packed.EMPTY else
+             getattr(packed, field).copy() for field in FIELDS}
+    episodes = sim.episodes(open_too=True)
+    episodes[:, kernels.EV_SLOT] = packed.slot_key[episodes[:, kernels.EV_SLOT].astype(int)]
+    state["episodes"] = episodes
     state["dt"] = np.array([sim.dt])
     return state
 

@@ -274,7 +274,7 @@ def test_dormant_slots_wake_before_their_gap_closes():
     times = np.linspace(0.05, 1.5, 30)
 
     def probe(p):
-        return np.concatenate([p.pos.ravel(), p.fprev])
+        return np.concatenate([p.pos.ravel(), p.by_key("fprev")])
 
     one = Simulation(_approaching_scene(), dt=1e-3)
     many = Simulation(_approaching_scene(), dt=1e-3)
@@ -284,6 +284,6 @@ def test_dormant_slots_wake_before_their_gap_closes():
     assert np.max(np.abs(a[:, :n_pos] - b[:, :n_pos])) < 1e-9 * R
     assert np.max(np.abs(a[:, n_pos:] - b[:, n_pos:])) < 1e-6 * np.max(np.abs(a[:, n_pos:]))
     # every fruit met its wall or neighbour, and the dropped one landed
-    _, impacts = one.contact_totals()
-    _, impacts_many = many.contact_totals()
+    impacts = one.packed.by_key(one.contact_totals()[1])
+    impacts_many = many.packed.by_key(many.contact_totals()[1])
     assert np.array_equal(impacts, impacts_many) and np.sum(impacts) >= 5

@@ -161,8 +161,12 @@ def build_box(config, params, seed=0, vibrating=True):
         stream = excitation_stream(config, seed)
         motion = {"kind": "stream", "frequency": stream.fs, "feed": stream.displacement}
     walls = box_walls((nx * pitch, ny * pitch), material=0, **motion)
-    scene = Scene(materials=[wood, *fruits], positions=positions, radii=diameters / 2,
-                  sphere_material=np.arange(1, n + 1), walls=walls, gravity=(0.0, 0.0, -G0))
+    # fruits of one material share it: the contact laws are one per pair of materials
+    materials = list(dict.fromkeys(fruits))
+    index = {material: k + 1 for k, material in enumerate(materials)}
+    scene = Scene(materials=[wood, *materials], positions=positions, radii=diameters / 2,
+                  sphere_material=[index[f] for f in fruits], walls=walls,
+                  gravity=(0.0, 0.0, -G0))
     table = FruitTable(layer=layer, row=row, col=col, position=position, diameter=diameters,
                        kn=np.array([f.kn for f in fruits]), cn=np.array([f.cn for f in fruits]),
                        c_flow=np.array([f.c_flow for f in fruits]), below=below)

@@ -29,6 +29,7 @@ _STATUS = {
     kernels.STEP_TOO_LARGE: "a sphere moved more than a fifth of its radius in one step",
     kernels.STREAM_ENDED: "a streamed wall ran past its window (an internal error)",
     kernels.EVENTS_FULL: "the contact episode record overflowed (an internal error)",
+    kernels.SLOTS_FULL: "the contact slot table overflowed (an internal error)",
 }
 
 #: energy may grow beyond the work put in less the dissipation by this share of its scale
@@ -84,6 +85,9 @@ class Simulation:
             if status == kernels.EVENTS_FULL:
                 self.drain()
                 status = kernels.OK
+            elif status == kernels.SLOTS_FULL:
+                self.packed.grow()  # the step found more pairs near than the table holds
+                status = kernels.OK
         self.wall_time += wallclock.perf_counter() - start
         if status != kernels.OK:
             raise SimulationError(f"step {self.steps + 1} at t = {self.time:.6g} s: "
@@ -106,6 +110,7 @@ class Simulation:
         if open_too:
             p = self.packed
             touching = np.flatnonzero(p.apart == 0.0)
+            touching = touching[np.argsort(p.slot_key[touching])]  # in the order of keys
             now = np.empty((len(touching), p.events.shape[1]))
             for row, c in zip(now, touching, strict=True):
                 kernels.episode_row(c, self.time, p.episode, p.dissipated, row)
@@ -115,7 +120,7 @@ class Simulation:
     def contact_totals(self):
         """Per slot, over the record: (largest normal force [N], impacts), from the
         contact episodes, the one going on included (:func:`contact_totals`)."""
-        return contact_totals(self.episodes(open_too=True), len(self.packed.slot_a))
+        return contact_totals(self.episodes(open_too=True), self.packed.n_slots)
 
     def _room(self, end, dt):
         """Whole steps of dt from now that end before ``end`` [s], less one for round-off."""

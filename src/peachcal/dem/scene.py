@@ -27,6 +27,10 @@ EVENT_ROWS = 4096
 #: samples of a stream wall's window (refilled by dem.run.Simulation as the run goes)
 STREAM_WINDOW = 8193
 
+#: the slots a table holds per sphere beyond its walls' when a scene is packed: the pairs
+#: of spheres within the contact search's skin (a packed box has ~3 a sphere); it grows
+SLOTS_PER_SPHERE = 8
+
 
 @dataclass
 class Wall:
@@ -118,14 +122,22 @@ class Scene:
         return combine(self.materials[m1], self.materials[m2])
 
     def contact_laws(self):
-        """(law, effective mass) of every sphere–sphere and sphere–wall pair type."""
+        """(law, effective mass) of every kind of sphere–sphere and sphere–wall pair. The
+        spheres alike in material and radius are one kind: the list holds the same laws
+        and masses as one taken pair by pair, and is as short as the kinds are few."""
         masses = self.masses
+        kinds = {}
+        for i, (m, r) in enumerate(zip(self.sphere_material, self.radii, strict=True)):
+            kinds.setdefault((int(m), float(r)), []).append(i)
+        kinds = list(kinds.values())
         out = []
-        for i in range(len(self.radii)):
+        for g, members in enumerate(kinds):
+            i = members[0]
             mi = self.sphere_material[i]
             for w in self.walls:
                 out.append((self.law(mi, w.material), masses[i]))
-            for j in range(i + 1, len(self.radii)):
+            partners = ([members[1]] if len(members) > 1 else []) + [k[0] for k in kinds[g + 1:]]
+            for j in partners:
                 m_eff = masses[i] * masses[j] / (masses[i] + masses[j])
                 out.append((self.law(mi, self.sphere_material[j]), m_eff))
         return out
@@ -219,33 +231,90 @@ class PackedScene:
         self.mat_s = scene.sphere_material.copy()
         self.mat_w = np.array([w.material for w in scene.walls], np.int64)
 
-        pairs = [(i, j, 0) for i in range(n) for j in range(i + 1, n)]
-        pairs += [(i, j, 1) for i in range(n) for j in range(nw)]
-        ns = len(pairs)
-        self.slot_a = np.array([p[0] for p in pairs], np.int64)
-        self.slot_b = np.array([p[1] for p in pairs], np.int64)
-        self.slot_wall = np.array([p[2] for p in pairs], np.int64)
-        self.state = np.zeros(ns, np.int64)
-        self.shear = np.zeros((ns, 3))
-        self.delta2 = np.zeros(ns)
-        self.dflow = np.zeros(ns)
-        self.fprev = np.zeros(ns)
         self.u_prev = np.concatenate([self.vel.ravel(), np.zeros(nw), self.angvel.ravel()])
         self.time = np.zeros(2)  # time [s], last step [s]
         # energies after the last call and the ledger since its start (kernels.E_*)
         self.energy = np.zeros(kernels.N_ENERGY)
         self.counters = np.zeros(3, np.int64)
-        # the damage record per slot (kernels.Damage): every slot starts apart
-        self.dissipated = np.zeros(ns)
-        self.apart = np.ones(ns)
-        self.episode = np.zeros((ns, 5))
-        self.events = np.zeros((ns + EVENT_ROWS, 7))
         self.n_events = np.zeros(1, np.int64)
         #: energy scale [J]: the fruits' weight times the largest radius
         self.energy_scale = float(np.sum(self.mass) * 9.80665 * np.max(self.radius))
-        #: the step's own arrays, allocated once for the scene (kernels.layout.Workspace)
-        self.workspace = kernels.workspace(n, nw, ns, len(self.laws))
+        self._tangential_laws = _tangential_laws(self.laws, self.law_index, self.mat_s,
+                                                 self.mat_w)
+        # the slot table (kernels.layout): the sphere–wall slots now, sphere i's wall j at
+        # i nw + j; the pairs of spheres as they come within the contact search's skin
+        self._allocate(n * nw + SLOTS_PER_SPHERE * n + 64)
+        self._used[0] = n * nw
+        self._slot_a[:n * nw] = np.repeat(np.arange(n), nw)
+        self._slot_b[:n * nw] = np.tile(np.arange(nw), n)
+        self._slot_wall[:n * nw] = 1
+        self._key[:n * nw] = n * (n - 1) // 2 + np.arange(n * nw)
+        self._index_slots()
+
+    def _allocate(self, capacity, keep=0):
+        """The slot table's arrays for ``capacity`` slots, the first ``keep`` of the old
+        ones copied; the rest apart and without history; with the workspace and the
+        kernel's inputs made anew for them."""
+        def fresh(name, shape, dtype=float, fill=0):
+            array = np.full(shape, fill, dtype)
+            if keep:
+                array[:keep] = getattr(self, name)[:keep]
+            return array
+
+        self._slot_a = fresh("_slot_a", capacity, np.int64)
+        self._slot_b = fresh("_slot_b", capacity, np.int64)
+        self._slot_wall = fresh("_slot_wall", capacity, np.int64)
+        self._state = fresh("_state", capacity, np.int64)
+        self._shear = fresh("_shear", (capacity, 3))
+        self._delta2 = fresh("_delta2", capacity)
+        self._dflow = fresh("_dflow", capacity)
+        self._fprev = fresh("_fprev", capacity)
+        self._key = fresh("_key", capacity, np.int64)
+        # the damage record per slot (kernels.Damage): every slot starts apart
+        self._dissipated = fresh("_dissipated", capacity)
+        self._apart = fresh("_apart", capacity, fill=1.0)
+        self._episode = fresh("_episode", (capacity, 5))
+        events = np.zeros((capacity + EVENT_ROWS, 7))
+        if keep:
+            events[:self.n_events[0]] = self.events[:self.n_events[0]]
+        else:
+            self._used = np.zeros(1, np.int64)
+        self.events = events
+        self._table = np.full(2 * 1 << int(capacity).bit_length(), -1, np.int64)
+        self._order = np.zeros(capacity, np.int64)
+        #: the step's own arrays, allocated once for the table (kernels.layout.Workspace)
+        self.workspace = kernels.workspace(len(self.radius), len(self.w_kind), capacity,
+                                           len(self.laws), self._tangential_laws)
         self.kernel_inputs = self._kernel_inputs()
+
+    def _index_slots(self):
+        """The hash table and the key order of the slots in use."""
+        self._table[:] = -1
+        kernels.index_slots(self.kernel_inputs[3])
+
+    def grow(self):
+        """Twice the slot table's capacity (kernels.SLOTS_FULL: a step needs more)."""
+        self._allocate(2 * len(self._slot_a), keep=int(self._used[0]))
+        self._index_slots()
+
+    @property
+    def n_slots(self):
+        """The slots in use."""
+        return int(self._used[0])
+
+    # the slots in use, as views of the table: the kernels write through them
+    slot_a = property(lambda self: self._slot_a[:self._used[0]])
+    slot_b = property(lambda self: self._slot_b[:self._used[0]])
+    slot_wall = property(lambda self: self._slot_wall[:self._used[0]])
+    slot_key = property(lambda self: self._key[:self._used[0]])
+    state = property(lambda self: self._state[:self._used[0]])
+    shear = property(lambda self: self._shear[:self._used[0]])
+    delta2 = property(lambda self: self._delta2[:self._used[0]])
+    dflow = property(lambda self: self._dflow[:self._used[0]])
+    fprev = property(lambda self: self._fprev[:self._used[0]])
+    dissipated = property(lambda self: self._dissipated[:self._used[0]])
+    apart = property(lambda self: self._apart[:self._used[0]])
+    episode = property(lambda self: self._episode[:self._used[0]])
 
     def _kernel_inputs(self):
         """The kernel's inputs, grouped (kernels.Bodies, Walls, Laws, Slots, Clock,
@@ -258,10 +327,11 @@ class PackedScene:
                           self.w_phase, self.w_tab_t, self.w_tab_v, self.w_tab_n, self.w_mass,
                           self.w_s, self.w_sdot),
             kernels.Laws(self.mat_s, self.mat_w, self.law_index, self.laws),
-            kernels.Slots(self.slot_a, self.slot_b, self.slot_wall, self.state, self.shear,
-                          self.delta2, self.dflow, self.fprev),
+            kernels.Slots(self._slot_a, self._slot_b, self._slot_wall, self._state,
+                          self._shear, self._delta2, self._dflow, self._fprev, self._key,
+                          self._used, self._table, self._order),
             kernels.Clock(self.time, self.gravity, self.u_prev, self.energy, self.counters),
-            kernels.Damage(self.dissipated, self.apart, self.episode, self.events,
+            kernels.Damage(self._dissipated, self._apart, self._episode, self.events,
                            self.n_events),
             self.workspace,
         )
@@ -290,9 +360,9 @@ class PackedScene:
         """The last time [s] the stream walls' windows cover (inf without them)."""
         return float(kernels.stream_end(self.w_kind, self.w_freq, self.w_tab_t, self.w_tab_n))
 
-    STATE_FIELDS = ("pos", "vel", "angvel", "w_s", "w_sdot", "state", "shear", "delta2",
-                    "dflow", "fprev", "u_prev", "time", "energy", "counters", "dissipated",
-                    "apart", "episode")
+    STATE_FIELDS = ("pos", "vel", "angvel", "w_s", "w_sdot", "slot_key", "state", "shear",
+                    "delta2", "dflow", "fprev", "u_prev", "time", "energy", "counters",
+                    "dissipated", "apart", "episode")
     #: the damage record: a state without it (an older checkpoint) starts it afresh
     DAMAGE_FIELDS = ("dissipated", "apart", "episode")
 
@@ -301,14 +371,32 @@ class PackedScene:
         return {name: getattr(self, name).copy() for name in self.STATE_FIELDS}
 
     def restore(self, arrays):
-        """Set the evolving arrays in place. An ``energy`` of another length (the four
-        entries of older checkpoints, or a reset to np.zeros(4)) restarts the energy
-        ledger at the next step; a state without the damage record starts it afresh.
-        Ended episodes not yet drained are dropped (Simulation keeps the drained).
-        ``u_prev`` is only the solve's warm start: one written in an older DOF layout
-        (spins interleaved) costs a few CG iterations, not accuracy."""
+        """Set the evolving arrays in place (state_arrays' fields): the slot table is made
+        anew for the slots of the state. An ``energy`` of another length (np.zeros(4))
+        restarts the energy ledger at the next step; a state without the damage record
+        starts it afresh. Ended episodes not yet drained are dropped (Simulation keeps
+        the drained)."""
+        keys = np.asarray(arrays["slot_key"], np.int64)
+        while len(keys) > len(self._slot_a):
+            self.grow()
+        n, nw = len(self.radius), len(self.w_kind)
+        for name in ("_slot_a", "_slot_b", "_slot_wall", "_state", "_shear", "_delta2",
+                     "_dflow", "_fprev", "_key", "_dissipated", "_episode"):
+            getattr(self, name)[...] = 0
+        self._apart[...] = 1.0
+        self._used[0] = len(keys)
+        self._key[:len(keys)] = keys
+        pairs = n * (n - 1) // 2
+        wall = keys >= pairs
+        self._slot_wall[:len(keys)] = wall
+        self._slot_a[:len(keys)][wall] = (keys[wall] - pairs) // max(nw, 1)
+        self._slot_b[:len(keys)][wall] = (keys[wall] - pairs) % max(nw, 1)
+        a, b = _pair_of_key(keys[~wall], n)
+        self._slot_a[:len(keys)][~wall] = a
+        self._slot_b[:len(keys)][~wall] = b
+        self._index_slots()
         for name in self.STATE_FIELDS:
-            if name in self.DAMAGE_FIELDS and name not in arrays:
+            if name == "slot_key" or (name in self.DAMAGE_FIELDS and name not in arrays):
                 continue
             value = np.asarray(arrays[name])
             if name == "energy" and value.shape != self.energy.shape:
@@ -330,12 +418,44 @@ class PackedScene:
         self.episode[:, kernels.EP_START] = self.time[0]
         self.n_events[0] = 0
 
+    #: what a slot holds that was never made (a pair that never came near)
+    EMPTY = {"state": 0, "shear": 0.0, "delta2": 0.0, "dflow": 0.0, "fprev": 0.0,
+             "dissipated": 0.0, "apart": 1.0, "episode": 0.0}
+
+    def by_key(self, values, name=None):
+        """Per-slot ``values`` (a field's name, or an array over the slots in use) laid
+        out by key: every pair of spheres and every sphere and wall, the pairs without a
+        slot holding ``EMPTY[name]`` (or zero). O(n^2): for small scenes and checks."""
+        if isinstance(values, str):
+            name, values = values, getattr(self, values)
+        values = np.asarray(values)
+        n, nw = len(self.radius), len(self.w_kind)
+        out = np.full((n * (n - 1) // 2 + n * nw, *values.shape[1:]),
+                      self.EMPTY.get(name, 0), values.dtype)
+        out[self.slot_key] = values
+        return out
+
+    def key_of(self, a, b, wall=False):
+        """The key of the pair of sphere a and sphere (or wall) b (kernels.layout)."""
+        n = len(self.radius)
+        if wall:
+            return n * (n - 1) // 2 + a * len(self.w_kind) + b
+        a, b = min(a, b), max(a, b)
+        return a * n - a * (a + 1) // 2 + (b - a - 1)
+
     def slot_of(self, a, b, wall=False):
-        """Index of the contact slot between sphere a and sphere (or wall) b."""
-        hits = np.flatnonzero((self.slot_a == min(a, b) if not wall else self.slot_a == a)
-                              & (self.slot_b == (max(a, b) if not wall else b))
-                              & (self.slot_wall == int(wall)))
-        return int(hits[0])
+        """Index of the contact slot between sphere a and sphere (or wall) b; a pair of
+        spheres that has never come near gets an empty one."""
+        key = self.key_of(a, b, wall)
+        slot = int(kernels.slot_of_key(key, self._key, self._table))
+        if slot < 0:
+            if self._used[0] == len(self._slot_a):
+                self.grow()
+            _, _, _, slots, _, _, workspace = self.kernel_inputs
+            slot = int(kernels.new_slot(key, min(a, b), max(a, b), 0, slots,
+                                        self.kernel_inputs[2], workspace.search))
+            kernels.sort_order(slots)
+        return slot
 
     def overlap(self, a, b, wall=False):
         """Current geometric overlap [m] between sphere a and sphere or wall b."""
@@ -378,6 +498,25 @@ class PackedScene:
         return {"work_in_J": work, "dissipated_J": dissipated, "scheme_J": scheme,
                 "change_J": change, "created_J": change - (work - dissipated),
                 "balance_rel": (work - dissipated - scheme - change) / scale}
+
+
+def _tangential_laws(laws, law_index, mat_s, mat_w):
+    """Whether any contact the scene can have, sphere–sphere or sphere–wall, has a
+    tangential spring or dashpot."""
+    materials, counts = np.unique(mat_s, return_counts=True)
+    rows = [law_index[a, b] for a in materials for b in materials
+            if a != b or counts[materials == a][0] > 1]
+    rows += [law_index[a, w] for a in materials for w in np.unique(mat_w)]
+    rows = np.asarray(rows, np.int64)
+    return bool(rows.size and np.any((laws[rows, kernels.KS] != 0) | (laws[rows, kernels.CS] != 0)))
+
+
+def _pair_of_key(keys, n):
+    """The spheres (a, b) of pair keys (kernels.layout)."""
+    keys = np.asarray(keys, np.int64)
+    starts = np.arange(n) * n - np.arange(n) * (np.arange(n) + 1) // 2  # the key of (a, a+1)
+    a = np.searchsorted(starts, keys, side="right") - 1
+    return a, keys - starts[a] + a + 1
 
 
 def _law_row(law: ContactLaw):

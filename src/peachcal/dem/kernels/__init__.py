@@ -17,10 +17,17 @@ the order a step uses them:
 """
 
 from peachcal.dem.kernels import _cache  # noqa: F401  (first: the cache's stamp)
-from peachcal.dem.kernels.contacts import episode_row
+from peachcal.dem.kernels.contacts import (
+    episode_row,
+    index_slots,
+    new_slot,
+    slot_of_key,
+    sort_order,
+)
 from peachcal.dem.kernels.layout import *  # noqa: F403  (the kernels' vocabulary)
 from peachcal.dem.kernels.layout import workspace
 from peachcal.dem.kernels.step import advance
 from peachcal.dem.kernels.walls import stream_end, wall_displacements
 
-__all__ = ["advance", "episode_row", "stream_end", "wall_displacements", "workspace"]
+__all__ = ["advance", "episode_row", "index_slots", "new_slot", "slot_of_key", "sort_order",
+           "stream_end", "wall_displacements", "workspace"]

@@ -12,7 +12,13 @@ import math
 
 from numba import njit
 
-from peachcal.dem.kernels.law import normal_force, relax_apart, speculative_force, turn_shear
+from peachcal.dem.kernels.law import (
+    is_tangential,
+    normal_force,
+    relax_apart,
+    speculative_force,
+    turn_shear,
+)
 from peachcal.dem.kernels.layout import (
     ACCEL_SCALE,
     BODY_FORCE_SCALE,
@@ -47,6 +53,7 @@ from peachcal.dem.kernels.layout import (
     SKIN,
     SLACK,
     SLIP,
+    SLOTS_FULL,
     STICK,
     TOUCH_TOLERANCE,
     TRAVEL,
@@ -79,19 +86,190 @@ def _lose(c, t, apart, episode, dissipated, events, n_events):
 
 
 @njit(**HELPER)
-def candidate_list(n_candidates, built, candidates, skin, dt, accel_scale, vmax, pos, pos_ref,
-                wdisp, wdisp_ref, radius, slot_a, slot_b, slot_wall, w_point, w_normal, state,
-                delta2):
-    """The slots the contact loop visits, in slot order; returns their number.
+def pair_key(a, b, n_s):
+    """The key of the pair of spheres a < b: its place among all pairs taken sphere by
+    sphere (0 .. n(n-1)/2 - 1), which orders the contacts of every loop."""
+    return a * n_s - a * (a + 1) // 2 + (b - a - 1)
+
+
+@njit(**HELPER)
+def wall_key(a, j, n_s, n_w):
+    """The key of sphere a and wall j: after every pair's."""
+    return n_s * (n_s - 1) // 2 + a * n_w + j
+
+
+@njit(**HELPER)
+def _hash(key, size):
+    return (key * 2654435761) % size
+
+
+@njit(**HELPER)
+def slot_of_key(key, slot_key, table):
+    """The slot holding ``key``, or -1 (the table: open addressing, linear probing)."""
+    size = table.shape[0]
+    h = _hash(key, size)
+    while table[h] >= 0:
+        if slot_key[table[h]] == key:
+            return table[h]
+        h = (h + 1) % size
+    return -1
+
+
+@njit(**HELPER)
+def new_slot(key, a, b, wall, slots, laws_in, search):
+    """A slot for ``key`` (sphere a and sphere or wall b), apart and without history (the
+    capacity's entries are kept so: dem.scene.PackedScene); returns it, or -1 when the
+    table is full. Its law row and tangential flag are set in the search's arrays."""
+    slot_a, slot_b, slot_wall, shear = slots[0], slots[1], slots[2], slots[4]
+    slot_key, used, table = slots[8], slots[9], slots[10]
+    mat_s, mat_w, law_index, laws = laws_in
+    c = used[0]
+    if c >= slot_a.shape[0]:
+        return -1
+    used[0] = c + 1
+    slot_a[c], slot_b[c], slot_wall[c], slot_key[c] = a, b, wall, key
+    size = table.shape[0]
+    h = _hash(key, size)
+    while table[h] >= 0:
+        h = (h + 1) % size
+    table[h] = c
+    search.slot_law[c] = law_index[mat_s[a], mat_w[b] if wall else mat_s[b]]
+    search.tangential[c] = is_tangential(laws, search.slot_law[c], shear, c)
+    return c
+
+
+@njit(**HELPER)
+def _sift(keys, start, end):
+    root = start
+    while 2 * root + 1 <= end:
+        child = 2 * root + 1
+        if child + 1 <= end and keys[child] < keys[child + 1]:
+            child += 1
+        if keys[root] < keys[child]:
+            keys[root], keys[child] = keys[child], keys[root]
+            root = child
+        else:
+            return
+
+
+@njit(**HELPER)
+def sort_keys(keys, n):
+    """keys[:n] sorted in place (heapsort: no allocation)."""
+    for start in range((n - 2) // 2, -1, -1):
+        _sift(keys, start, n - 1)
+    for end in range(n - 1, 0, -1):
+        keys[0], keys[end] = keys[end], keys[0]
+        _sift(keys, 0, end - 1)
+
+
+@njit(**HELPER)
+def sort_order(slots):
+    """The slots' order by key (slots.order[:used]), made anew after slots were added:
+    the sums over all slots run in it, as they did over the slots of every pair."""
+    slot_key, used, order = slots[8], slots[9], slots[11]
+    n = used[0]
+    # keys and slots packed in one sortable number: key * capacity + slot
+    cap = slot_key.shape[0]
+    for c in range(n):
+        order[c] = slot_key[c] * cap + c
+    sort_keys(order, n)
+    for q in range(n):
+        order[q] = order[q] % cap
+
+
+@njit(**HELPER)
+def pairs_within(pos, radius, gap_max, cell_start, cell_body, body_cell, found, n_found):
+    """The keys of the sphere pairs whose gap is at most ``gap_max`` [m], appended to
+    found[n_found:] by a cell list (cells at least as wide as the widest pair's reach,
+    so that such a pair lies in neighbouring cells); returns the new count, or -1 when
+    ``found`` is full."""
+    n_s = pos.shape[0]
+    if n_s < 2:
+        return n_found
+    r_max = 0.0
+    lo0, lo1, lo2 = math.inf, math.inf, math.inf
+    hi0, hi1, hi2 = -math.inf, -math.inf, -math.inf
+    for i in range(n_s):
+        r_max = max(r_max, radius[i])
+        lo0, lo1, lo2 = min(lo0, pos[i, 0]), min(lo1, pos[i, 1]), min(lo2, pos[i, 2])
+        hi0, hi1, hi2 = max(hi0, pos[i, 0]), max(hi1, pos[i, 1]), max(hi2, pos[i, 2])
+    width = 2.0 * r_max + gap_max
+    cells_max = cell_start.shape[0] - 1
+    while True:
+        nx = int((hi0 - lo0) / width) + 1
+        ny = int((hi1 - lo1) / width) + 1
+        nz = int((hi2 - lo2) / width) + 1
+        if nx * ny * nz <= cells_max:
+            break
+        width *= 1.5  # fewer, wider cells: still every close pair in neighbouring ones
+    n_cells = nx * ny * nz
+    for k in range(n_cells + 1):
+        cell_start[k] = 0
+    for i in range(n_s):
+        ix = min(int((pos[i, 0] - lo0) / width), nx - 1)
+        iy = min(int((pos[i, 1] - lo1) / width), ny - 1)
+        iz = min(int((pos[i, 2] - lo2) / width), nz - 1)
+        body_cell[i] = (ix * ny + iy) * nz + iz
+        cell_start[body_cell[i] + 1] += 1
+    for k in range(n_cells):
+        cell_start[k + 1] += cell_start[k]
+    for i in range(n_s):  # counting sort: the bodies of cell k in cell_start[k:k+2]
+        k = body_cell[i]
+        cell_body[cell_start[k]] = i
+        cell_start[k] += 1
+    for k in range(n_cells, 0, -1):
+        cell_start[k] = cell_start[k - 1]
+    cell_start[0] = 0
+    for a in range(n_s):
+        k = body_cell[a]
+        iz = k % nz
+        iy = (k // nz) % ny
+        ix = k // (nz * ny)
+        for jx in range(max(ix - 1, 0), min(ix + 2, nx)):
+            for jy in range(max(iy - 1, 0), min(iy + 2, ny)):
+                for jz in range(max(iz - 1, 0), min(iz + 2, nz)):
+                    m = (jx * ny + jy) * nz + jz
+                    for p in range(cell_start[m], cell_start[m + 1]):
+                        b = cell_body[p]
+                        if b <= a:
+                            continue
+                        dist2 = 0.0
+                        for d in range(3):
+                            dist2 += (pos[a, d] - pos[b, d]) ** 2
+                        if math.sqrt(dist2) - radius[a] - radius[b] > gap_max:
+                            continue
+                        if n_found >= found.shape[0]:
+                            return -1
+                        found[n_found] = pair_key(a, b, n_s)
+                        n_found += 1
+    return n_found
+
+
+@njit(**HELPER)
+def candidate_list(dt, accel_scale, vmax, bodies, walls, laws_in, slots, damage, ws):
+    """The slots the contact loop visits, in the order of their keys (pairs, then each
+    sphere's walls); returns their number, or -1 when the slot table is full (the caller
+    grows it and calls again).
 
     A slot is left out when its gap exceeds ``skin`` at the build and it has nothing to
-    relax (inactive, second element at rest). It stays out while the largest move of a
-    body or wall since the build, twice, plus the reach of one step stays below the skin:
-    its gap then stays beyond the reach, which is exactly when the full loop skips it, so
-    the list changes the cost and never the result. Rebuilt otherwise, or when built[0]
-    is 0; built[1] counts the builds. ``vmax``: the largest speed of a body or wall
-    [m/s]."""
-    n_s, n_w, n_slots = pos.shape[0], wdisp.shape[0], slot_a.shape[0]
+    relax (inactive, second element at rest); a pair of spheres gets a slot when it is
+    first in the list (pairs_within finds them, a cell list: the cost is linear in the
+    spheres). The list stays while the largest move of a body or wall since the build,
+    twice, plus the reach of one step stays below the skin: every gap left out then
+    stays beyond the reach, where the contact loop skips it, so the list changes the
+    cost and never the result. Rebuilt otherwise, or when built[0] is 0; built[1] counts
+    the builds. ``vmax``: the largest speed of a body or wall [m/s]."""
+    pos, radius = bodies[0], bodies[3]
+    w_point, w_normal = walls[0], walls[1]
+    slot_a, state, delta2, slot_key, used = slots[0], slots[3], slots[5], slots[8], \
+        slots[9]
+    apart = damage[1]
+    search, count, level = ws.search, ws.count, ws.level
+    built, candidates, pos_ref, wdisp_ref = search.built, search.candidates, search.pos_ref, \
+        search.wdisp_ref
+    wdisp = ws.motion.wdisp0
+    skin = level[SKIN]
+    n_s, n_w = pos.shape[0], wdisp.shape[0]
     # the reach of one step, as in the contact loop, with a margin for round-off
     reach = 4.0 * dt * vmax + 2.0 * dt * dt * accel_scale + 1e-9 * skin
     if built[0] == 1:
@@ -113,32 +291,61 @@ def candidate_list(n_candidates, built, candidates, skin, dt, accel_scale, vmax,
                 + (wdisp[j, 2] - wdisp_ref[j, 2] - f2) ** 2
             move2 = max(move2, m2)
         if 2.0 * math.sqrt(move2) + reach < skin:
-            return n_candidates
+            return count[N_CANDIDATES]
+    # a step reaches beyond the skin: every slot within its reach is looked at (those
+    # beyond it the contact loop skips, as apart beyond what the step can close)
+    everything = reach >= skin
+    found = search.found
+    n_found = pairs_within(pos, radius, max(skin, reach), search.cell_start,
+                           search.cell_body, search.body_cell, found, 0)
+    if n_found < 0:
+        return -1
+    n_wall_slots = n_s * n_w  # the first slots: sphere a's wall j at a n_w + j
+    for c in range(n_wall_slots, used[0]):  # the pairs with something to relax
+        if state[c] != INACTIVE or delta2[c] != 0.0 or (everything and apart[c] == 0.0):
+            if n_found >= found.shape[0]:
+                return -1
+            found[n_found] = slot_key[c]
+            n_found += 1
+    sort_keys(found, n_found)
+    n = 0
+    added = False
+    last_key = -1
+    a = 0  # the first sphere of the pair of key (the keys come in order)
+    for q in range(n_found):
+        key = found[q]
+        if key == last_key:
+            continue
+        last_key = key
+        c = slot_of_key(key, slot_key, slots[10])
+        if c < 0:
+            while pair_key(a, n_s - 1, n_s) < key:
+                a += 1
+            b = key - pair_key(a, a + 1, n_s) + a + 1
+            c = new_slot(key, a, b, 0, slots, laws_in, search)
+            if c < 0:
+                return -1
+            added = True
+        candidates[n] = c
+        n += 1
+    if added:
+        sort_order(slots)
+    for c in range(n_wall_slots):
+        a, b = slot_a[c], c - slot_a[c] * n_w
+        if not everything and state[c] == INACTIVE and delta2[c] == 0.0:
+            height = 0.0
+            for d in range(3):
+                height += (pos[a, d] - w_point[b, d] - wdisp[b, d]) * w_normal[b, d]
+            if height - radius[a] > skin:
+                continue
+        candidates[n] = c
+        n += 1
     for i in range(n_s):
         for d in range(3):
             pos_ref[i, d] = pos[i, d]
     for j in range(n_w):
         for d in range(3):
             wdisp_ref[j, d] = wdisp[j, d]
-    everything = reach >= skin  # a step reaches beyond the skin: no slot may be left out
-    n = 0
-    for c in range(n_slots):
-        a, b = slot_a[c], slot_b[c]
-        if not everything and state[c] == INACTIVE and delta2[c] == 0.0:
-            if slot_wall[c]:
-                height = 0.0
-                for d in range(3):
-                    height += (pos[a, d] - w_point[b, d] - wdisp[b, d]) * w_normal[b, d]
-                gap = height - radius[a]
-            else:
-                dist2 = 0.0
-                for d in range(3):
-                    dist2 += (pos[a, d] - pos[b, d]) ** 2
-                gap = math.sqrt(dist2) - radius[a] - radius[b]
-            if gap > skin:
-                continue
-        candidates[n] = c
-        n += 1
     built[0] = 0 if everything else 1
     built[1] += 1
     return n
@@ -202,21 +409,19 @@ def reach(t1, dt, bodies, walls, ws):
 
 
 @njit(**INLINED)
-def refresh_lists(dt, vmax2, awake, bodies, slots, walls, ws):
+def refresh_lists(dt, vmax2, awake, bodies, walls, laws_in, slots, damage, ws):
     """The Verlet list rebuilt when the travel since its build could have closed a gap
     of the skin (candidate_list), and the list the contact loop visits (the candidates
     not dormant) made anew when a slot fell dormant, one may wake (its key reaches the
     threshold: the smallest keys of the pairs and of each wall's slots tell) or the
-    Verlet list was rebuilt."""
-    pos, radius = bodies[0], bodies[3]
-    slot_a, slot_b, slot_wall, state, delta2 = slots[0], slots[1], slots[2], slots[3], \
-        slots[5]
-    w_point, w_normal = walls[0], walls[1]
+    Verlet list was rebuilt. Returns SLOTS_FULL when the slot table cannot hold the
+    list's pairs (nothing of the step is done yet), else OK."""
+    slot_b, slot_wall = slots[1], slots[2]
     search, count, level = ws.search, ws.count, ws.level
     built, candidates, dormant, looked = search.built, search.candidates, search.dormant, \
         search.looked
     min_wall_key, wall_awake = search.min_wall_key, search.wall_awake
-    n_w = w_point.shape[0]
+    n_w = walls[0].shape[0]
     skin = level[SKIN]
     accel_scale = level[ACCEL_SCALE]
     travel = level[TRAVEL]
@@ -225,17 +430,18 @@ def refresh_lists(dt, vmax2, awake, bodies, slots, walls, ws):
     # candidate_list's own test with a larger move
     list_reach = 4.0 * dt * math.sqrt(vmax2) + 2.0 * dt * dt * accel_scale + 1e-9 * skin
     if built[0] == 0 or 2.0 * (travel - level[TRAVEL_BUILD]) + list_reach >= skin:
-        count[N_CANDIDATES] = candidate_list(
-            count[N_CANDIDATES], built, candidates, skin, dt, accel_scale, math.sqrt(vmax2),
-            pos, search.pos_ref, ws.motion.wdisp0, search.wdisp_ref, radius, slot_a, slot_b,
-            slot_wall, w_point, w_normal, state, delta2)
+        n = candidate_list(dt, accel_scale, math.sqrt(vmax2), bodies, walls, laws_in, slots,
+                           damage, ws)
+        if n < 0:
+            return SLOTS_FULL
+        count[N_CANDIDATES] = n
         if built[1] != count[LOOKED_BUILD]:
             level[TRAVEL_BUILD] = travel
     wake = awake >= level[MIN_PAIR_KEY]
     for j in range(n_w):
         wake = wake or wall_awake[j] >= min_wall_key[j]
     if not (wake or count[LOOKED_VALID] == 0 or count[LOOKED_BUILD] != built[1]):
-        return
+        return OK
     n_looked = 0
     min_pair_key = math.inf
     for j in range(n_w):
@@ -257,6 +463,7 @@ def refresh_lists(dt, vmax2, awake, bodies, slots, walls, ws):
     count[N_LOOKED] = n_looked
     count[LOOKED_VALID] = 1
     count[LOOKED_BUILD] = built[1]
+    return OK
 
 
 @njit(**INLINED)
@@ -272,7 +479,7 @@ def contact_geometry(t0, dt, bodies, walls, laws_in, slots, damage, ws, force_sc
     pos, vel, radius = bodies[0], bodies[1], bodies[3]
     w_point, w_normal = walls[0], walls[1]
     laws = laws_in[3]
-    slot_a, slot_b, slot_wall, state, shear, delta2, dflow, fprev = slots
+    slot_a, slot_b, slot_wall, state, shear, delta2, dflow, fprev = slots[:8]
     dissipated, apart, episode, events, n_events = damage
     con, search, level, chain = ws.contacts, ws.search, ws.level, ws.chain
     nrm, vwall, la, lb, delta = con.nrm, con.vwall, con.la, con.lb, con.delta
@@ -401,3 +608,16 @@ def contact_geometry(t0, dt, bodies, walls, laws_in, slots, damage, ws, force_sc
             for d in range(3):
                 f_tan[q, d] = shear[c, d]
     return OK, n_active, force_scale, dissip, scheme
+
+
+@njit(**HELPER)
+def index_slots(slots):
+    """The hash table (emptied by the caller) and the key order of the slots in use."""
+    slot_key, used, table = slots[8], slots[9], slots[10]
+    size = table.shape[0]
+    for c in range(used[0]):
+        h = _hash(slot_key[c], size)
+        while table[h] >= 0:
+            h = (h + 1) % size
+        table[h] = c
+    sort_order(slots)

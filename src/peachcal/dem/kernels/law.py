@@ -273,10 +273,12 @@ def elastic_energy(laws, li, c, st, fn, d1, shear, elastic):
 
 
 @njit(**HELPER)
-def kv2_energy(laws, slot_law, delta2):
-    """Energy of the second KV elements' springs over all slots [J]."""
+def kv2_energy(laws, slot_law, delta2, order, n_used):
+    """Energy of the second KV elements' springs over the slots in use [J], summed in
+    the order of their keys (``order``)."""
     e = 0.0
-    for c in range(delta2.shape[0]):
+    for q in range(n_used):
+        c = order[q]
         kn2 = laws[slot_law[c], KN2]
         if kn2 > 0.0 and delta2[c] != 0.0:
             e += 0.5 * kn2 * delta2[c] ** 2

@@ -9,8 +9,12 @@ says which its arrays use:
 - the DOF k: body i's translation d is 3 i + d, wall j's motion along its normal is
   3 n + j, body i's spin d is 3 n + nw + 3 i + d (the spins last, so that the solve's
   vectors stop before them when no tangential dashpot couples a spin);
-- the slot c, one per sphere pair (i < j) and one per sphere–wall pair, which holds a
-  contact's history (state, shear, second element, flow, last force, damage record);
+- the slot c, which holds a contact's history (state, shear, second element, flow, last
+  force, damage record): one per sphere and wall, the first n nw (sphere i's wall j is
+  slot i nw + j), and one per pair of spheres that has come within the skin of the
+  contact search, added as they do (a table of a capacity the caller grows). Each slot
+  has a key, its place among all pairs (i < j) taken sphere by sphere and then all
+  sphere–wall pairs: every loop over contacts runs in the order of the keys;
 - the place q in the step's active list ``active[:n_active]`` (active[q] is the slot):
   the step's per-contact arrays, so that the few contacts of a step sit together in
   memory whatever their slots.
@@ -31,7 +35,7 @@ HELPER = {"cache": True, "_nrt": False}
 INLINED = {"cache": True, "_nrt": False, "inline": "always"}
 
 (OK, NONFINITE, EXCESSIVE_OVERLAP, SOLVER_FAILED, STEP_TOO_LARGE, STREAM_ENDED,
- EVENTS_FULL) = range(7)
+ EVENTS_FULL, SLOTS_FULL) = range(8)
 
 # wall kinds
 FIXED, SINE, TRACE, LOADED, STREAM = 0, 1, 2, 3, 4
@@ -98,7 +102,10 @@ N_ENERGY = 8
 Bodies = namedtuple("Bodies", "pos vel angvel radius mass inertia free ext_force")
 Walls = namedtuple("Walls", "point normal kind amp freq phase tab_t tab_v tab_n mass s sdot")
 Laws = namedtuple("Laws", "mat_s mat_w law_index table")
-Slots = namedtuple("Slots", "a b wall state shear delta2 dflow fprev")
+#: the slots (their capacity: the arrays' length): the pair (a, b, wall), state, shear,
+#: second element, flow and last force; the key of each, the number in use (used[0]),
+#: the hash table of keys to slots (-1: empty) and the slots in the order of their keys
+Slots = namedtuple("Slots", "a b wall state shear delta2 dflow fprev key used table order")
 Clock = namedtuple("Clock", "time gravity u_prev energy counters")
 #: per slot, since the record's start: the energy its dashpots, sliding and clipping
 #: dissipated [J], whether it is apart now (1) or touching (0), and its current
@@ -128,31 +135,39 @@ Factor = namedtuple("Factor", "in_ic stamp b cs block block_inv lower pairs bodi
 #: the contact search: per slot its law row and whether it is tangential, the Verlet
 #: list (candidates, built: [valid, builds]) with the positions and wall displacements of
 #: its build, the dormant keys and the list the contact loop visits (looked); per wall
-#: the smallest dormant key, its travel and threshold; per axis the travel and speeds
+#: the smallest dormant key, its travel and threshold; per axis the travel and speeds;
+#: the cell list of the pair search (per cell its first body in cell_body, per body its
+#: cell) and the keys it found
 Search = namedtuple("Search", "slot_law tangential candidates built pos_ref wdisp_ref "
                               "dormant looked min_wall_key travel_axis speed_axis "
-                              "wall_travel wall_awake")
+                              "wall_travel wall_awake cell_start cell_body body_cell found")
 #: per wall: displacement at the step's start and end, one step back, the velocity over
 #: the step and over the last one
 Motion = namedtuple("Motion", "wdisp0 wdisp1 wdisp_back wvel wvel_last")
 #: the workspace: the groups above, the chain table of the call's step (per law row),
 #: the scalars that live across the steps of a call, in ``count`` (the integer entries
-#: N_MOVING .. HAS_LOADED) and ``level`` (the real ones, ACCEL_SCALE .. TRAVEL_BUILD),
-#: and a scratch vector (3,)
+#: N_MOVING .. HAS_LOADED; TANGENTIAL_LAWS, set with the workspace: whether any pair of
+#: the scene's materials has a tangential spring or dashpot) and ``level`` (the real
+#: ones, ACCEL_SCALE .. TRAVEL_BUILD), and a scratch vector (3,)
 Workspace = namedtuple("Workspace", "dofs contacts factor search motion chain count level "
                                     "scratch")
 
 (N_MOVING, N_CANDIDATES, N_LOOKED, LOOKED_VALID, LOOKED_BUILD, PREFER_IC, SINCE_PROBE,
- PROBE_EVERY, IC_STEP, IC_EPOCH, IC_N, IC_GOOD, IC_FRESH, HAS_LOADED) = range(14)
-N_COUNT = 14
+ PROBE_EVERY, IC_STEP, IC_EPOCH, IC_N, IC_GOOD, IC_FRESH, HAS_LOADED,
+ TANGENTIAL_LAWS) = range(15)
+N_COUNT = 15
 (ACCEL_SCALE, REACH_FIXED, BODY_FORCE_SCALE, SKIN, SLACK, MIN_PAIR_KEY, TRAVEL,
  TRAVEL_BUILD) = range(8)
 N_LEVEL = 8
 
 
-def workspace(n_bodies, n_walls, n_slots, n_laws):
-    """The step's arrays for a scene of these sizes (step.advance fills them per call)."""
+def workspace(n_bodies, n_walls, n_slots, n_laws, tangential_laws):
+    """The step's arrays for a scene of these sizes (``n_slots``: the slot table's
+    capacity); step.advance fills them per call."""
     n_dof = 6 * n_bodies + n_walls
+    n_cells = 4 * n_bodies + 64
+    count = np.zeros(N_COUNT, np.int64)
+    count[TANGENTIAL_LAWS] = 1 if tangential_laws else 0
     return Workspace(
         Dofs(*(np.zeros(n_dof) for _ in range(7)), np.zeros(n_dof, np.int64),
              *(np.zeros(n_dof) for _ in range(4))),
@@ -171,10 +186,12 @@ def workspace(n_bodies, n_walls, n_slots, n_laws):
                np.zeros(n_slots, np.int64), np.zeros(2, np.int64), np.zeros((n_bodies, 3)),
                np.zeros((n_walls, 3)), np.zeros(n_slots), np.zeros(n_slots, np.int64),
                np.zeros(n_walls), np.zeros(3), np.zeros(3), np.zeros(n_walls),
-               np.zeros(n_walls)),
+               np.zeros(n_walls), np.zeros(n_cells + 1, np.int64),
+               np.zeros(n_bodies, np.int64), np.zeros(n_bodies, np.int64),
+               np.zeros(n_slots, np.int64)),
         Motion(*(np.zeros((n_walls, 3)) for _ in range(5))),
         np.zeros((n_laws, N_CHAIN)),
-        np.zeros(N_COUNT, np.int64),
+        count,
         np.zeros(N_LEVEL),
         np.zeros(3),
     )

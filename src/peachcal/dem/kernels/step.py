@@ -68,6 +68,7 @@ from peachcal.dem.kernels.layout import (
     SKIN_SHARE,
     SLACK,
     STREAM_ENDED,
+    TANGENTIAL_LAWS,
     TOUCH_TOLERANCE,
     TRAVEL,
     TRAVEL_BUILD,
@@ -93,14 +94,14 @@ def begin_call(n_steps, dt, bodies, walls, laws_in, slots, clock, ws):
     time, gravity = clock[0], clock[1]
     dofs, con, fac, search, motion = ws.dofs, ws.contacts, ws.factor, ws.search, ws.motion
     count, level = ws.count, ws.level
-    n_s, n_w, n_slots = pos.shape[0], w_point.shape[0], slot_a.shape[0]
+    n_s, n_w = pos.shape[0], w_point.shape[0]
     n_dof = 6 * n_s + n_w
     spin0 = 3 * n_s + n_w  # the first spin DOF
     # with no tangential slot nothing puts a torque on a body: every spin keeps its
     # value (a blocked one is zero), and the step's loops over the DOFs stop before
     # the spins (the DOF layout puts them last)
-    n_moving = spin0
-    for c in range(n_slots):
+    n_moving = n_dof if count[TANGENTIAL_LAWS] == 1 else spin0
+    for c in range(slots[9][0]):
         mb = mat_w[slot_b[c]] if slot_wall[c] else mat_s[slot_b[c]]
         search.slot_law[c] = law_index[mat_s[slot_a[c]], mb]
         search.tangential[c] = is_tangential(laws, search.slot_law[c], shear, c)
@@ -270,7 +271,8 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage, ws):
         work = 0.0
         dissip = 0.0
         scheme = 0.0
-        e_start = kv2_energy(laws, ws.search.slot_law, delta2) if record_start else 0.0
+        e_start = kv2_energy(laws, ws.search.slot_law, delta2, slots[11], slots[9][0]) \
+            if record_start else 0.0
         t0 = time[0]
         t1 = t0 + dt
         # velocities live at half steps (as in leapfrog): between the velocity of the
@@ -279,7 +281,9 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage, ws):
         h_v = 0.5 * (time[1] + dt) if time[1] > 0.0 else dt
         walls_now(step, t0, t1, dt, time[1], walls, ws.motion, ws.count[HAS_LOADED] == 1)
         vmax2, awake, force_scale = reach(t1, dt, bodies, walls, ws)
-        refresh_lists(dt, vmax2, awake, bodies, slots, walls, ws)
+        status = refresh_lists(dt, vmax2, awake, bodies, walls, laws_in, slots, damage, ws)
+        if status != OK:
+            return status
         status, n_active, force_scale, dissip, scheme = contact_geometry(
             t0, dt, bodies, walls, laws_in, slots, damage, ws, force_scale, dissip, scheme)
         if status != OK:
@@ -311,7 +315,7 @@ def advance(n_steps, dt, bodies, walls, laws_in, slots, clock, damage, ws):
         kinetic, potential = kinetic_potential(bodies[1], bodies[2], bodies[0], bodies[4],
                                                bodies[5], clock[1], walls[2], walls[9],
                                                walls[1], walls[10], walls[11])
-        elastic += kv2_energy(laws, ws.search.slot_law, delta2)
+        elastic += kv2_energy(laws, ws.search.slot_law, delta2, slots[11], slots[9][0])
         energy[E_KINETIC] = kinetic
         energy[E_ELASTIC] = elastic
         energy[E_POTENTIAL] = potential
