@@ -77,8 +77,8 @@ def test_box_window_closes_and_survives_the_hand_over(data_dir):
     vib = Simulation(build_box(config, params, vibrating=True)[0])
     state = settle.packed.state_arrays()
     state["time"] = np.array([0.0, state["time"][1]])
-    state["energy"] = np.zeros(4)  # what box.run does: the ledger restarts
     vib.packed.restore(state)
+    vib.packed.restart_ledger()  # what box.run does at the hand-over
     assert vib.packed.energy.shape == (kernels.N_ENERGY,) and not vib.packed.energy.any()
     vib.run_until(5.0)
     ledger = vib.ledger()

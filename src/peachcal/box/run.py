@@ -24,6 +24,7 @@ from peachcal.box.build import build_box, excitation_stream
 from peachcal.box.damage import compliance_share, damage_tables
 from peachcal.box.scene import BruiseModel, load_scene, scene_config
 from peachcal.dem.run import Simulation
+from peachcal.dem.scene import PackedScene
 from peachcal.errors import InputError
 from peachcal.files import default_scene, dump_json, finite_or_null, write_atomic
 from peachcal.params import as_params, load_params, validate_params
@@ -272,6 +273,10 @@ def _load_checkpoint(run_dir, key):
         raise InputError("this checkpoint belongs to another run (other params, scene, seed "
                          "or dt): resume the folder it came from, or start a new run",
                          file=path)
+    missing = [name for name in PackedScene.STATE_FIELDS if name not in arrays]
+    if missing:
+        raise InputError(f"the checkpoint lacks {', '.join(missing)} (written by another "
+                         "version of peachcal): start the run again", file=path)
     return meta, arrays
 
 
@@ -409,9 +414,9 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
         # hand the settled state to the vibrating scene; its clock starts at 0
         state = settle.packed.state_arrays()
         state["time"] = np.array([0.0, state["time"][1]])
-        state["energy"] = np.zeros(4)
         vib.packed.restore(state)
-        vib.packed.reset_damage()  # the damage record covers the vibration only
+        vib.packed.restart_ledger()  # the ledger and the damage record cover the vibration
+        vib.packed.reset_damage()
         wall_before += settle.wall_time
         settle_wall = wall_before
         phase = "vibrate"

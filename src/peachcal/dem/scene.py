@@ -8,6 +8,7 @@ loaded: a platen of given mass pushed along its normal by a load history.
 
 import math
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -363,19 +364,15 @@ class PackedScene:
     STATE_FIELDS = ("pos", "vel", "angvel", "w_s", "w_sdot", "slot_key", "state", "shear",
                     "delta2", "dflow", "fprev", "u_prev", "time", "energy", "counters",
                     "dissipated", "apart", "episode")
-    #: the damage record: a state without it (an older checkpoint) starts it afresh
-    DAMAGE_FIELDS = ("dissipated", "apart", "episode")
 
     def state_arrays(self):
         """Copies of everything that evolves (for checkpoints and restarts)."""
         return {name: getattr(self, name).copy() for name in self.STATE_FIELDS}
 
     def restore(self, arrays):
-        """Set the evolving arrays in place (state_arrays' fields): the slot table is made
-        anew for the slots of the state. An ``energy`` of another length (np.zeros(4))
-        restarts the energy ledger at the next step; a state without the damage record
-        starts it afresh. Ended episodes not yet drained are dropped (Simulation keeps
-        the drained)."""
+        """Set the evolving arrays in place (every one of state_arrays' fields): the slot
+        table is made anew for the slots of the state. Ended episodes not yet drained are
+        dropped (Simulation keeps the drained)."""
         keys = np.asarray(arrays["slot_key"], np.int64)
         while len(keys) > len(self._slot_a):
             self.grow()
@@ -396,19 +393,15 @@ class PackedScene:
         self._slot_b[:len(keys)][~wall] = b
         self._index_slots()
         for name in self.STATE_FIELDS:
-            if name == "slot_key" or (name in self.DAMAGE_FIELDS and name not in arrays):
-                continue
-            value = np.asarray(arrays[name])
-            if name == "energy" and value.shape != self.energy.shape:
-                value = np.zeros_like(self.energy)
-            getattr(self, name)[...] = value
+            if name != "slot_key":
+                getattr(self, name)[...] = np.asarray(arrays[name])
         self.n_events[0] = 0
         if self.has_streams:
             self.fill_streams(self.time[0])  # the windows of the restored time
-        if any(name not in arrays for name in self.DAMAGE_FIELDS):
-            # touching now is what the forces say
-            self.apart[...] = (self.fprev <= 0.0).astype(float)
-            self.reset_damage()
+
+    def restart_ledger(self):
+        """Start the energy ledger afresh: it records its start at the next step."""
+        self.energy[...] = 0.0
 
     def reset_damage(self):
         """Start the damage record afresh now: the contacts' apart flags are kept, and a
@@ -419,8 +412,8 @@ class PackedScene:
         self.n_events[0] = 0
 
     #: what a slot holds that was never made (a pair that never came near)
-    EMPTY = {"state": 0, "shear": 0.0, "delta2": 0.0, "dflow": 0.0, "fprev": 0.0,
-             "dissipated": 0.0, "apart": 1.0, "episode": 0.0}
+    EMPTY = MappingProxyType({"state": 0, "shear": 0.0, "delta2": 0.0, "dflow": 0.0,
+                              "fprev": 0.0, "dissipated": 0.0, "apart": 1.0, "episode": 0.0})
 
     def by_key(self, values, name=None):
         """Per-slot ``values`` (a field's name, or an array over the slots in use) laid
