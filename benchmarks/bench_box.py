@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from peachcal import paper
 from peachcal.box.build import build_box, settled_box
 from peachcal.box.run import run_box
 from peachcal.box.scene import load_scene
@@ -40,7 +41,7 @@ from peachcal.demo import LabPipeline
 from peachcal.errors import InputError
 from peachcal.files import shipped_data_dir
 
-PAPER_DT = 8e-6
+PAPER_DT = paper.DT_YADE  # the paper ran YADE at this step [s]
 TARGET_RATIO = 600  # the target against YADE at the paper's dt
 REPEATS_RUN = 2  # whole runs, for the wall time
 REPEATS = 5  # runs of the common window, for its cost of a step

@@ -19,12 +19,13 @@ import time
 
 import numpy as np
 
+from peachcal import paper
 from peachcal.dem.builders import PAPER_FRUIT, PAPER_WOOD, fruit_box, pressed_sphere
 from peachcal.dem.contact import combine
 from peachcal.dem.run import Simulation
 from peachcal.dem.yade import run_yade, yade_executable
 
-PAPER_DT = 8e-6
+PAPER_DT = paper.DT_YADE  # the paper ran YADE at this step [s]
 
 
 def peachcal_run(scene, duration, probe, dt=None):

@@ -1,4 +1,4 @@
-"""Detection power of the diagnosis (issue 5): how long must a creep test be to see a
+"""Detection power of the diagnosis: how long must a creep test be to see a
 flow of a given size, and how large must a box's permanent deformation be to be
 traced to viscous flow.
 

@@ -2,7 +2,7 @@
 
     python benchmarks/bench_fit.py
 
-Target (issue 2): under 1 s per model on the project machine (2 cores). The
+Target: under 1 s per model on the project machine (2 cores). The
 curves are synthetic (peachcal.synthetic, seed 0): each model fitted to its own
 data, 300 s at 333 Hz with 2 µm noise, once as a declared step load (closed
 form) and once as a load history with baseline, ramp and recovery (Boltzmann

@@ -1,4 +1,4 @@
-"""The creep diagnosis on data with an undeclared effect (issue 5, creep level)."""
+"""The creep diagnosis on data with an undeclared effect (creep level)."""
 
 import warnings
 

@@ -1,10 +1,11 @@
-"""The DEM engine against analytical solutions (issue 3, tests 1-7)."""
+"""The DEM engine against analytical solutions."""
 
 import math
 
 import numpy as np
 import pytest
 
+from peachcal import paper
 from peachcal.dem.builders import box_walls
 from peachcal.dem.contact import STEPS_PER_EXCITATION, Material, auto_dt, combine, series
 from peachcal.dem.run import Simulation
@@ -46,7 +47,7 @@ def _creep_error(sim, force=2.5):
 
 def test_1_creep_under_constant_force_at_the_automatic_dt():
     sim = Simulation(_creep_scene())
-    assert sim.dt > 100 * 8e-6  # far beyond the explicit limit 2m/c = 5.8e-6 s
+    assert sim.dt > 100 * paper.DT_YADE  # far beyond the explicit limit 2m/c = 5.8e-6 s
     assert _creep_error(sim) < 1e-3
 
 
@@ -194,8 +195,8 @@ def _stacked_pair_on_table(dt, duration):
 @pytest.mark.slow
 def test_7_large_step_agrees_with_the_papers_step():
     auto, sim = _stacked_pair_on_table(None, 5.0)
-    fine, _ = _stacked_pair_on_table(8e-6, 5.0)
-    assert sim.dt > 100 * 8e-6
+    fine, _ = _stacked_pair_on_table(paper.DT_YADE, 5.0)
+    assert sim.dt > 100 * paper.DT_YADE
     scale = np.max(np.abs(fine))
     assert np.max(np.abs(auto - fine)) / scale < 2e-3
 

@@ -1,4 +1,4 @@
-"""Cross-check with YADE 2023.02a on the same scenes (issue 3, test 8).
+"""Cross-check with YADE 2023.02a on the same scenes.
 
 Runs wherever ``yade`` is on PATH; .ci/run installs it (apt-get install -y yade).
 YADE runs below its explicit stability limit (dt 5e-6 s for one contact, 2e-6 s

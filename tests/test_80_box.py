@@ -1,4 +1,4 @@
-"""simulate-box and validate (issue 4): scenes, physics limits, resume, metrics."""
+"""simulate-box and validate: scenes, physics limits, resume, metrics."""
 
 import json
 import math
@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from peachcal import paper
 from peachcal.box.build import build_box
 from peachcal.box.observable import retardation_times
 from peachcal.box.run import run_box
@@ -265,7 +266,7 @@ def test_simulate_and_validate_end_to_end(tmp_path, params, data_dir):
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
     assert set(summary) >= {"steps", "dt_s", "sim_time_s", "wall_time_s", "snapshots"}
-    assert summary["dt_s"] > 100 * 8e-6
+    assert summary["dt_s"] > 100 * paper.DT_YADE
     files = {f.name for f in (tmp_path / "run").iterdir()}
     assert {"deformations.csv", "summary.json", "checkpoint.npz", "deformation_map.png",
             "deformation_ranges.png"} <= files

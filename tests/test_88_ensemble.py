@@ -1,4 +1,4 @@
-"""``ensemble`` (issue 11): box replicates on dask.distributed, seeded per replicate,
+"""``ensemble``: box replicates on dask.distributed, seeded per replicate,
 bands of deformation with a width from the creep population, resume, failures kept."""
 
 import json

@@ -1,4 +1,4 @@
-"""close-loop (issue 5, box level): box data with an undeclared effect in them.
+"""close-loop (box level): box data with an undeclared effect in them.
 
 A small box (2 x 2 columns, two layers, 600/900/1200 s) keeps the DEM runs to a few
 seconds; the truth is a DEM run of known parameters, measured with noise by

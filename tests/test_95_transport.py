@@ -1,4 +1,4 @@
-"""Random-vibration excitation (issue 12): the shipped truck profiles, the streamed
+"""Random-vibration excitation: the shipped truck profiles, the streamed
 synthesis (Grms, Welch PSD, kurtosis, frames joined without a seam), the DEM's stream
 walls, and a box run on a truck profile."""
 
@@ -68,8 +68,9 @@ def level_2():
 
 
 def test_level_2_trip_meets_its_profile(level_2):
-    """Done-when of issue 12: Grms within 5 % of 0.52 g, PSD within 3 dB over the band,
-    for a 2 h trip synthesized in frames; the stream holds a few frames, not the trip."""
+    """The profile as the standard states it: Grms within 5 % of 0.52 g, PSD within 3 dB
+    over the band, for a 2 h trip synthesized in frames; the stream holds a few frames, not
+    the trip."""
     stream = ExcitationStream(level_2, sample_rate=default_sample_rate(level_2), seed=7)
     check = survey(stream, 7200.0)
     z = check["axes"]["z"]

@@ -1,4 +1,4 @@
-"""Damage outputs (issue 12): the DEM's contact record (episodes, impacts, peak forces,
+"""Damage outputs: the DEM's contact record (episodes, impacts, peak forces,
 dissipated energy per contact) against analytical bounces and the energy ledger; the
 Hertz pressure; the box run's damage.csv, contacts, episodes, bruise model and map."""
 

@@ -461,10 +461,6 @@ class PackedScene:
             return float(self.radius[a] - h)
         return float(self.radius[a] + self.radius[b] - np.linalg.norm(self.pos[a] - self.pos[b]))
 
-    def contact_force(self, a, b, wall=False):
-        """Normal force [N] of the contact between a and b after the last step."""
-        return float(self.fprev[self.slot_of(a, b, wall)])
-
     def total_energy(self):
         """Kinetic + elastic + gravitational energy after the last call [J]."""
         e = self.energy
