@@ -458,6 +458,61 @@ def warm_start(step, bodies, walls, clock, ws):
 
 
 @njit(**INLINED)
+def _explicit_load(q, c, stick, bc, cs, wall, loaded, b, ia, ib, ra, rb, n_s, h_v, shear,
+                   tangential, con, rhs):
+    """Contact q's (slot c) explicit force onto the right-hand side, h g on a and -h g on
+    b (or on a loaded wall's DOF, along its normal), and its torques: g = gn n + e, the
+    normal spring part gn and the shear (elastic when it sticks, else the slip force) e;
+    a prescribed wall's velocity adds its known drag through the dashpots to both. The
+    shear the solve applies goes into f_used[q]."""
+    nrm, la, lb, a_expl, f_tan, f_used, vwall = con.nrm, con.la, con.lb, con.a_expl, \
+        con.f_tan, con.f_used, con.vwall
+    n0, n1, n2 = nrm[q, 0], nrm[q, 1], nrm[q, 2]
+    # explicit force on a, g = gn n + e: the normal spring part, and the
+    # shear (elastic or slip) as e; a prescribed wall's velocity adds its
+    # known drag through the dashpots to both
+    gn = a_expl[q]
+    e0, e1, e2 = 0.0, 0.0, 0.0  # (a slot with no tangential law has none)
+    if tangential[c]:
+        e0 = shear[c, 0] if stick else f_tan[q, 0]
+        e1 = shear[c, 1] if stick else f_tan[q, 1]
+        e2 = shear[c, 2] if stick else f_tan[q, 2]
+        f_used[q, 0], f_used[q, 1], f_used[q, 2] = e0, e1, e2
+    if wall and not loaded:
+        v0, v1, v2 = vwall[q, 0], vwall[q, 1], vwall[q, 2]
+        vn = v0 * n0 + v1 * n1 + v2 * n2
+        gn += bc * vn
+        if cs != 0.0:
+            e0 += cs * (v0 - vn * n0)
+            e1 += cs * (v1 - vn * n1)
+            e2 += cs * (v2 - vn * n2)
+    g0 = gn * n0 + e0
+    g1 = gn * n1 + e1
+    g2 = gn * n2 + e2
+    rhs[ia] += h_v * g0
+    rhs[ia + 1] += h_v * g1
+    rhs[ia + 2] += h_v * g2
+    if loaded:
+        rhs[3 * n_s + b] -= h_v * (g0 * n0 + g1 * n1 + g2 * n2)
+    elif not wall:
+        rhs[ib] -= h_v * g0
+        rhs[ib + 1] -= h_v * g1
+        rhs[ib + 2] -= h_v * g2
+    # the torque: n x g = n x e (a force along n has none)
+    if e0 != 0.0 or e1 != 0.0 or e2 != 0.0:
+        q0 = n1 * e2 - n2 * e1
+        q1 = n2 * e0 - n0 * e2
+        q2 = n0 * e1 - n1 * e0
+        rhs[ra] -= h_v * la[q] * q0
+        rhs[ra + 1] -= h_v * la[q] * q1
+        rhs[ra + 2] -= h_v * la[q] * q2
+        if not wall:
+            rhs[rb] -= h_v * lb[q] * q0
+            rhs[rb + 1] -= h_v * lb[q] * q1
+            rhs[rb + 2] -= h_v * lb[q] * q2
+
+
+@njit(**INLINED)
 def assemble(t1, h_v, n_active, bodies, walls, laws_in, slots, clock, ws):
     """The solve's system for this pass: the right-hand side M u + h F (gravity, loads,
     the loaded walls' loads and weights, each contact's explicit force and a prescribed
@@ -477,8 +532,7 @@ def assemble(t1, h_v, n_active, bodies, walls, laws_in, slots, clock, ws):
         dofs.coupled, dofs.load
     active, trial_state, speculative, nrm, la, lb = con.active, con.trial, con.speculative, \
         con.nrm, con.la, con.lb
-    b_full, a_expl, b_eff, cs_eff, f_used, f_tan, vwall = con.b_full, con.a_expl, con.b_eff, \
-        con.cs_eff, con.f_used, con.f_tan, con.vwall
+    b_full, b_eff, cs_eff, f_used = con.b_full, con.b_eff, con.cs_eff, con.f_used
     plain_dof, plain_n, plain_hb, general = con.plain_dof, con.plain_n, con.plain_hb, \
         con.general
     ic_stamp, ic_b, ic_cs = fac.stamp, fac.b, fac.cs
@@ -530,49 +584,9 @@ def assemble(t1, h_v, n_active, bodies, walls, laws_in, slots, clock, ws):
         cs_eff[q] = cs
         if ic_stamp[c] != ic_epoch or ic_b[c] != bc or ic_cs[c] != cs:
             ic_same = False
+        _explicit_load(q, c, stick, bc, cs, wall, loaded, b, ia, ib, ra, rb, n_s, h_v, shear,
+                       tangential, con, rhs)
         n0, n1, n2 = nrm[q, 0], nrm[q, 1], nrm[q, 2]
-        # explicit force on a, g = gn n + e: the normal spring part, and the
-        # shear (elastic or slip) as e; a prescribed wall's velocity adds its
-        # known drag through the dashpots to both
-        gn = a_expl[q]
-        e0, e1, e2 = 0.0, 0.0, 0.0  # (a slot with no tangential law has none)
-        if tangential[c]:
-            e0 = shear[c, 0] if stick else f_tan[q, 0]
-            e1 = shear[c, 1] if stick else f_tan[q, 1]
-            e2 = shear[c, 2] if stick else f_tan[q, 2]
-            f_used[q, 0], f_used[q, 1], f_used[q, 2] = e0, e1, e2
-        if wall and not loaded:
-            v0, v1, v2 = vwall[q, 0], vwall[q, 1], vwall[q, 2]
-            vn = v0 * n0 + v1 * n1 + v2 * n2
-            gn += bc * vn
-            if cs != 0.0:
-                e0 += cs * (v0 - vn * n0)
-                e1 += cs * (v1 - vn * n1)
-                e2 += cs * (v2 - vn * n2)
-        g0 = gn * n0 + e0
-        g1 = gn * n1 + e1
-        g2 = gn * n2 + e2
-        rhs[ia] += h_v * g0
-        rhs[ia + 1] += h_v * g1
-        rhs[ia + 2] += h_v * g2
-        if loaded:
-            rhs[3 * n_s + b] -= h_v * (g0 * n0 + g1 * n1 + g2 * n2)
-        elif not wall:
-            rhs[ib] -= h_v * g0
-            rhs[ib + 1] -= h_v * g1
-            rhs[ib + 2] -= h_v * g2
-        # the torque: n x g = n x e (a force along n has none)
-        if e0 != 0.0 or e1 != 0.0 or e2 != 0.0:
-            q0 = n1 * e2 - n2 * e1
-            q1 = n2 * e0 - n0 * e2
-            q2 = n0 * e1 - n1 * e0
-            rhs[ra] -= h_v * la[q] * q0
-            rhs[ra + 1] -= h_v * la[q] * q1
-            rhs[ra + 2] -= h_v * la[q] * q2
-            if not wall:
-                rhs[rb] -= h_v * lb[q] * q0
-                rhs[rb + 1] -= h_v * lb[q] * q1
-                rhs[rb + 2] -= h_v * lb[q] * q2
         # Jacobi preconditioner: the diagonal of dt C
         if cs == 0.0:
             for d in range(3):
