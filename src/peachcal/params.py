@@ -19,6 +19,7 @@ from typing import Annotated, Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from peachcal import __version__, paper
+from peachcal.dem.contact import LAW_FIELDS, SERIES_FIELDS
 from peachcal.errors import InputError, PeachcalWarning
 from peachcal.files import read_yaml
 from peachcal.lab.creep import CREEP_MODELS
@@ -157,9 +158,9 @@ class DemSection(_Document):
     correlations: dict[str, dict[str, Finite | None]] = {}
 
     def contact_inputs(self):
-        """{name: value} of the contact inputs present (Material's fields)."""
-        names = ("kn", "cn", "ks", "cs", "mu", "k_inst", "c_flow", "kn2", "cn2")
-        return {n: float(getattr(self, n).value) for n in names if getattr(self, n) is not None}
+        """{name: value} of the contact inputs present (dem.contact.LAW_FIELDS)."""
+        return {n: float(getattr(self, n).value) for n in LAW_FIELDS
+                if getattr(self, n) is not None}
 
     def value(self, name, default=0.0):
         q = getattr(self, name, None)
@@ -242,8 +243,8 @@ def parse_params(doc, path="params.yaml"):
     return params
 
 
-#: the series elements of a contact's normal chain (dem/contact.py; 0 or absent: none)
-SERIES_ELEMENTS = ("k_inst", "kn2", "cn2", "c_flow")
+#: the series elements of a contact's normal chain (0 or absent: none)
+SERIES_ELEMENTS = SERIES_FIELDS
 
 
 def _check_series_chain(dem, path):

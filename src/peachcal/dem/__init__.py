@@ -2,6 +2,6 @@
 contacts (docs/dem.md has the equations, the integrator and its limits).
 
 ``contact`` turns materials into contact coefficients and a time step (plain
-Python); ``kernels`` is the only module that imports Numba; ``scene`` holds a
+Python); ``kernels`` is the only package that imports Numba; ``scene`` holds a
 scene as records and packs it into flat arrays; ``run`` drives the kernels.
 """

@@ -12,7 +12,18 @@ a flow dashpot; all zero = absent by default) combine by the same rule.
 import math
 from dataclasses import dataclass, fields
 
-__all__ = ["ContactLaw", "Material", "auto_dt", "combine", "series", "stability_dt"]
+__all__ = ["LAW_FIELDS", "SERIES_FIELDS", "ContactLaw", "Material", "auto_dt", "combine",
+           "series", "stability_dt"]
+
+#: the contact law's coefficients, once: the fields of :class:`Material` (with density)
+#: and :class:`ContactLaw`, the columns of the kernels' law table in this order
+#: (kernels.layout), the rule that combines two materials (:func:`combine`: each in
+#: series, mu the smaller) and the DEM inputs of params.yaml's dem section (params.py).
+#: A new term of the law is a field here, in both records, and its physics in
+#: kernels/law.py
+LAW_FIELDS = ("kn", "cn", "ks", "cs", "mu", "k_inst", "kn2", "cn2", "c_flow")
+#: the series elements of the normal chain beyond YADE's (0 = absent)
+SERIES_FIELDS = ("k_inst", "kn2", "cn2", "c_flow")
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,7 +69,7 @@ class ContactLaw:
 
     @property
     def is_plain_kv(self):
-        return self.k_inst == 0 and self.kn2 == 0 and self.c_flow == 0
+        return all(getattr(self, name) == 0 for name in SERIES_FIELDS)
 
 
 def series(a, b):
@@ -72,8 +83,8 @@ def series(a, b):
 
 def combine(m1, m2):
     """The :class:`ContactLaw` between two materials (YADE's rules)."""
-    names = ("kn", "cn", "ks", "cs", "k_inst", "kn2", "cn2", "c_flow")
-    values = {name: series(getattr(m1, name), getattr(m2, name)) for name in names}
+    values = {name: series(getattr(m1, name), getattr(m2, name))
+              for name in LAW_FIELDS if name != "mu"}
     # tan(min(atan mu1, atan mu2)) == min(mu1, mu2)
     return ContactLaw(mu=min(m1.mu, m2.mu), **values)
 

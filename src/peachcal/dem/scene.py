@@ -13,7 +13,14 @@ from types import MappingProxyType
 import numpy as np
 
 from peachcal.dem import kernels
-from peachcal.dem.contact import ContactLaw, Material, auto_dt, combine, stability_dt
+from peachcal.dem.contact import (
+    LAW_FIELDS,
+    ContactLaw,
+    Material,
+    auto_dt,
+    combine,
+    stability_dt,
+)
 from peachcal.errors import InputError
 
 __all__ = ["PackedScene", "Scene", "Wall"]
@@ -509,5 +516,5 @@ def _pair_of_key(keys, n):
 
 
 def _law_row(law: ContactLaw):
-    """The law table's row of a contact law, in kernels.LAW_FIELDS order."""
-    return [getattr(law, name) for name in kernels.LAW_FIELDS]
+    """The law table's row of a contact law, in contact.LAW_FIELDS order."""
+    return [getattr(law, name) for name in LAW_FIELDS]

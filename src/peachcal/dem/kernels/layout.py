@@ -24,6 +24,8 @@ from collections import namedtuple
 
 import numpy as np
 
+from peachcal.dem.contact import LAW_FIELDS
+
 #: the helpers of the step allocate nothing, so they are compiled without the runtime's
 #: reference counts (numba's ``_nrt`` option; one that allocated would not compile):
 #: with them, every call made an atomic increment and decrement per array argument,
@@ -42,10 +44,8 @@ FIXED, SINE, TRACE, LOADED, STREAM = 0, 1, 2, 3, 4
 # contact states
 INACTIVE, STICK, SLIP, CLIPPED = 0, 1, 2, 3
 
-#: the contact law's coefficients, in the order of the law table's columns: the fields of
-#: dem.contact.Material and ContactLaw beyond mu's place are the series elements; one
-#: tuple drives the table (dem.scene) and the kernels' column names below
-LAW_FIELDS = ("kn", "cn", "ks", "cs", "mu", "k_inst", "kn2", "cn2", "c_flow")
+#: the columns of the law table, named after dem.contact.LAW_FIELDS (its order); a test
+#: checks that the names follow the tuple
 KN, CN, KS, CS, MU, K_INST, KN2, CN2, C_FLOW = range(len(LAW_FIELDS))
 
 # columns of the chain table (law.chain_table)
