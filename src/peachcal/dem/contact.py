@@ -73,7 +73,18 @@ class ContactLaw:
 
 
 def series(a, b):
-    """Series combination with a zero entry skipped (treated as rigid)."""
+    """Series combination with a zero entry skipped (treated as rigid).
+
+    Parameters
+    ----------
+    a, b : float
+        Two coefficients of one kind (stiffnesses [N/m] or viscosities [N s/m]).
+
+    Returns
+    -------
+    float
+        a b / (a + b); the other one where one is zero.
+    """
     if a == 0:
         return b
     if b == 0:
@@ -82,7 +93,18 @@ def series(a, b):
 
 
 def combine(m1, m2):
-    """The :class:`ContactLaw` between two materials (YADE's rules)."""
+    """The contact law between two materials (YADE's rules).
+
+    Parameters
+    ----------
+    m1, m2 : Material
+        The materials of the two bodies (SI).
+
+    Returns
+    -------
+    ContactLaw
+        Each coefficient of :data:`LAW_FIELDS` in series (:func:`series`), mu the smaller.
+    """
     values = {name: series(getattr(m1, name), getattr(m2, name))
               for name in LAW_FIELDS if name != "mu"}
     # tan(min(atan mu1, atan mu2)) == min(mu1, mu2)
@@ -99,7 +121,8 @@ RETARDATION_SHARE = 0.002
 
 
 def stability_dt(law, m_eff):
-    """Stability limit on dt [s] of the explicit springs of one contact.
+    """Stability limit on dt [s] of the explicit springs of one contact of effective mass
+    ``m_eff`` [kg] (a :class:`ContactLaw`, SI).
 
     For a spring k integrated explicitly beside a dashpot c treated implicitly, on a
     mass m, the step is stable while dt < c/k + sqrt((c/k)^2 + 4 m/k) (docs/dem.md
@@ -141,9 +164,27 @@ FREE_FALL_SHARE = 1e-3
 
 def auto_dt(laws_and_masses, excitation_periods=(), gravity=0.0, radius=math.inf,
             floor=1e-7):
-    """The time step [s]: the smallest accuracy limit over the contacts that can
-    occur, the excitations (``STEPS_PER_EXCITATION`` steps per period) and free fall
-    under ``gravity`` [m/s^2] of the smallest sphere of ``radius`` [m]."""
+    """The automatic time step.
+
+    Parameters
+    ----------
+    laws_and_masses : iterable of (ContactLaw, float)
+        The contacts that can occur and their effective masses [kg].
+    excitation_periods : iterable of float
+        Periods of the prescribed wall motions [s] (``STEPS_PER_EXCITATION`` steps each).
+    gravity : float
+        The magnitude of gravity [m/s^2].
+    radius : float
+        The smallest sphere's radius [m] (free fall of ``FREE_FALL_SHARE`` of it).
+    floor : float
+        The smallest step returned [s].
+
+    Returns
+    -------
+    float
+        The step [s]: the smallest accuracy limit (:func:`contact_dt`), half the
+        stability limit, the excitations' and the free fall's.
+    """
     dt = math.inf
     if gravity > 0 and math.isfinite(radius):
         dt = math.sqrt(2 * FREE_FALL_SHARE * radius / gravity)

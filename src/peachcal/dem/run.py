@@ -13,8 +13,22 @@ __all__ = ["Simulation", "contact_totals"]
 
 
 def contact_totals(episodes, n_slots):
-    """Per slot: (largest normal force [N], impacts) of its contact episodes (rows of
-    kernels.EV_* columns)."""
+    """Per slot, its contact episodes' totals.
+
+    Parameters
+    ----------
+    episodes : ndarray (k, 7)
+        Contact episodes, rows of kernels.EV_* columns.
+    n_slots : int
+        The slots in use.
+
+    Returns
+    -------
+    peak : ndarray (n_slots,)
+        The largest normal force of each slot's episodes [N].
+    impacts : ndarray (n_slots,) of int
+        The episodes that an impact began.
+    """
     slots = episodes[:, kernels.EV_SLOT].astype(np.int64)
     peak, impacts = np.zeros(n_slots), np.zeros(n_slots, dtype=np.int64)
     np.maximum.at(peak, slots, episodes[:, kernels.EV_PEAK])
@@ -37,7 +51,17 @@ ENERGY_GROWTH_SHARE = 0.5
 
 
 class Simulation:
-    """A scene being integrated. ``dt`` defaults to the scene's automatic step."""
+    """A scene being integrated.
+
+    Parameters
+    ----------
+    scene : dem.scene.Scene
+        The spheres, walls and materials (SI).
+    dt : float, optional
+        The step [s]; the scene's automatic step (Scene.auto_dt) by default. Below the
+        stability limit of the explicit springs (Scene.stability_dt), else
+        SimulationError.
+    """
 
     def __init__(self, scene, dt=None):
         self.scene = scene
@@ -63,8 +87,8 @@ class Simulation:
         return int(self.packed.counters[0])
 
     def step(self, n_steps, dt=None):
-        """Advance ``n_steps`` steps (of ``dt``, default the scene's); raise
-        SimulationError on a failed step."""
+        """Advance ``n_steps`` steps of ``dt`` [s] (default: the simulation's); raise
+        SimulationError on a failed step (the state is then that of the failed step)."""
         if n_steps <= 0:
             return
         dt = self.dt if dt is None else dt
@@ -147,7 +171,17 @@ class Simulation:
     def run_until(self, t_end, chunk_steps=2000, progress=None):
         """Advance to exactly ``t_end`` [s]: whole steps, then one shorter step to land
         on it (the scheme is stable for any step, so this costs no accuracy).
-        ``progress(time)`` is called after each chunk."""
+
+        Parameters
+        ----------
+        t_end : float
+            The time to reach [s].
+        chunk_steps : int
+            Steps per kernel call (the call's contact search and preconditioner schedule
+            start anew: the cut changes results at the solver's tolerance only).
+        progress : callable, optional
+            ``progress(time)`` after each chunk, the time in seconds.
+        """
         n = math.floor((t_end - self.time) / self.dt + 1e-9)
         while n > 0:
             k = min(n, chunk_steps)
@@ -160,8 +194,8 @@ class Simulation:
             self.step(1, dt=rest)
 
     def record(self, times, probe, chunk_steps=2000):
-        """Advance through ``times`` [s], calling ``probe(packed)`` at each; returns the
-        list of what it returned."""
+        """Advance through ``times`` [s] (increasing), calling ``probe(packed)`` at each
+        with the PackedScene; returns the list of what it returned."""
         out = []
         for t in times:
             self.run_until(t, chunk_steps)
