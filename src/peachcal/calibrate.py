@@ -34,6 +34,7 @@ from peachcal.dem.contact import Material
 from peachcal.dem.run import Simulation
 from peachcal.dem.scene import Scene, Wall
 from peachcal.errors import InputError, PeachcalWarning
+from peachcal.lab.catalogue import CHAINS, PARAMETERS
 from peachcal.lab.creep import CREEP_MODELS, creep_compliance
 from peachcal.lab.documents import now
 from peachcal.params import Specimen, as_params
@@ -41,24 +42,31 @@ from peachcal.params import Specimen, as_params
 __all__ = ["DEM_INPUTS", "CalibrationResult", "CreepSpecimen", "calibrate_dem",
            "dem_creep_curve", "dem_sections"]
 
+
+def _dem_inputs(chain):
+    """{DEM input: the creep parameter that starts it} of a catalogue chain (the
+    elements' ``dem``), or None when an element has no DEM counterpart.
+
+    The KV elements take the DEM's KV pairs slowest first: the main element (explicit
+    spring) the slowest, the second (implicit) the faster one. They are in series, so
+    the order is free, and a fast element on the explicit spring would cap the stable
+    step (the fit of kv2 keeps its second element the slower)."""
+    parts = chain.parts
+    if not all(e.dem for e in parts):
+        return None
+    kvs = [e for e in parts if e.kind == "kv"]
+    inputs = dict(zip([name for e in kvs for name, _ in e.dem],
+                      [source for e in reversed(kvs) for _, source in e.dem], strict=True))
+    inputs.update((name, source) for e in parts if e.kind != "kv" for name, source in e.dem)
+    return inputs
+
+
 #: creep-model parameter that starts each DEM input, per model (the naive start)
-DEM_INPUTS = {
-    "kv": {"kn": "k", "cn": "b"},
-    "kv-instant": {"kn": "k", "cn": "b", "k_inst": "k_inst"},
-    "burgers": {"kn": "k", "cn": "b", "c_flow": "b_flow"},
-    # the main element (explicit spring) takes the slower KV element, the second
-    # (implicit) the faster one: they are in series, so the order is free, and a
-    # fast element on the explicit spring would cap the stable step
-    "kv2": {"kn": "k2", "cn": "b2", "kn2": "k", "cn2": "b"},
-    # the combined chains the diagnosis may choose (fit-creep --model auto)
-    "burgers4": {"kn": "k", "cn": "b", "k_inst": "k_inst", "c_flow": "b_flow"},
-    "kv2-instant": {"kn": "k2", "cn": "b2", "kn2": "k", "cn2": "b", "k_inst": "k_inst"},
-    "kv2-flow": {"kn": "k2", "cn": "b2", "kn2": "k", "cn2": "b", "c_flow": "b_flow"},
-    "kv2-burgers4": {"kn": "k2", "cn": "b2", "kn2": "k", "cn2": "b", "k_inst": "k_inst",
-                     "c_flow": "b_flow"},
-}
-UNITS = {"kn": "N/m", "cn": "N s/m", "k_inst": "N/m", "c_flow": "N s/m", "kn2": "N/m",
-         "cn2": "N s/m", "ks": "N/m", "cs": "N s/m", "mu": "1", "dt": "s"}
+DEM_INPUTS = {name: inputs for name, chain in CHAINS.items()
+              if (inputs := _dem_inputs(chain)) is not None}
+UNITS = {"ks": "N/m", "cs": "N s/m", "mu": "1", "dt": "s"} | {
+    name: PARAMETERS[source].unit for inputs in DEM_INPUTS.values()
+    for name, source in inputs.items()}
 
 #: the calibration's goal: RMSE of the DEM curve against the fit, over F/k
 TARGET_RMSE_REL = 0.005
@@ -135,6 +143,9 @@ class CalibrationResult:
 
 
 def _creep_target(creep):
+    if creep.model not in DEM_INPUTS:
+        raise InputError(f"the DEM has no counterpart of every element of the {creep.model} "
+                         "model", key="creep.model")
     return CREEP_MODELS[creep.model], {name: q.value for name, q in creep.parameters.items()}
 
 

@@ -8,6 +8,8 @@ compliance J(t) [m/N] (displacement per unit step load) is their sum:
   :math:`\frac{1}{k}\left(1 - e^{-t/t_{rel}}\right)`, :math:`t_{rel} = b/k` [s]
 - a free dashpot ``b_flow`` [N s/m] (viscous flow, irrecoverable): :math:`t / b_{flow}`
 
+The chains, their names and their elements are the catalogue's (lab/catalogue.py); a
+chain holds at most one spring and one dashpot (two in series act as one).
 ``kv`` is the paper's model (Mohsenin 1986, eq. 3 of Pinto & Ferraz 2018).
 Under a load history F(t) the displacement is the Boltzmann superposition
 :math:`x(t) = \int J(t-s)\,dF(s)`, computed exactly for a piecewise-linear load.
@@ -18,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
+from peachcal.lab.catalogue import CHAINS, ParameterSpec, chain_of
 from peachcal.lab.superposition import kv_history
 
 __all__ = ["CREEP_MODELS", "CreepModel", "ParameterSpec", "chain_elements", "chain_model",
@@ -25,33 +28,12 @@ __all__ = ["CREEP_MODELS", "CreepModel", "ParameterSpec", "chain_elements", "cha
 
 
 @dataclass(frozen=True, slots=True)
-class ParameterSpec:
-    """A model parameter: name, SI unit, kind (stiffness, damping, time), meaning."""
-
-    name: str
-    unit: str
-    kind: str
-    meaning: str
-
-
-_K = ParameterSpec("k", "N/m", "stiffness", "stiffness of the (first) Kelvin–Voigt spring")
-_B = ParameterSpec("b", "N s/m", "damping", "damping of the (first) Kelvin–Voigt dashpot")
-_T = ParameterSpec("t_rel", "s", "time", "retardation time b/k of the (first) KV element")
-_K_INST = ParameterSpec("k_inst", "N/m", "stiffness",
-                        "free spring in series: the instantaneous (elastic) response F/k_inst")
-_B_FLOW = ParameterSpec("b_flow", "N s/m", "damping",
-                        "free dashpot in series: viscous flow at rate F/b_flow, irrecoverable")
-_K2 = ParameterSpec("k2", "N/m", "stiffness", "stiffness of the second (slower) KV element")
-_B2 = ParameterSpec("b2", "N s/m", "damping", "damping of the second (slower) KV element")
-_T2 = ParameterSpec("t_rel2", "s", "time", "retardation time b2/k2 of the second KV element")
-
-
-@dataclass(frozen=True, slots=True)
 class CreepModel:
-    """A series chain of elements.
+    """A series chain of elements (lab/catalogue.py's :class:`Chain`, as the fits use it).
 
-    fitted : parameters the fit varies; derived : ``name -> (numerator, denominator)``
-    ratios computed from them (the retardation times).
+    fitted : parameters the fit varies; derived : ``(spec, numerator, denominator)``
+    ratios computed from them (the retardation times); parts : the chain's
+    :class:`~peachcal.lab.catalogue.Element` records, spring, KV elements, dashpot.
     """
 
     name: str
@@ -61,6 +43,20 @@ class CreepModel:
     kv_pairs: tuple = (("k", "b"),)
     instant: str | None = None
     flow: str | None = None
+    parts: tuple = ()
+
+    @classmethod
+    def of(cls, chain):
+        """The model of a catalogue :class:`~peachcal.lab.catalogue.Chain`."""
+        parts = chain.parts
+        one = {kind: next((e.parameters[0].name for e in parts if e.kind == kind), None)
+               for kind in ("spring", "dashpot")}
+        return cls(chain.name, chain.description,
+                   tuple(p for e in parts for p in e.parameters),
+                   tuple(e.derived for e in parts if e.kind == "kv"),
+                   tuple((e.parameters[0].name, e.parameters[1].name)
+                         for e in parts if e.kind == "kv"),
+                   one["spring"], one["dashpot"], parts)
 
     @property
     def parameters(self):
@@ -74,43 +70,18 @@ class CreepModel:
         return instant, kvs, flow
 
 
-CREEP_MODELS = {
-    "kv": CreepModel("kv", "Kelvin–Voigt (the paper's model)", (_K, _B), ((_T, "b", "k"),)),
-    "kv-instant": CreepModel("kv-instant", "free spring in series with Kelvin–Voigt",
-                             (_K_INST, _K, _B), ((_T, "b", "k"),), instant="k_inst"),
-    "burgers": CreepModel("burgers", "Kelvin–Voigt with a series dashpot (viscous flow)",
-                          (_K, _B, _B_FLOW), ((_T, "b", "k"),), flow="b_flow"),
-    "kv2": CreepModel("kv2", "two Kelvin–Voigt elements in series",
-                      (_K, _B, _K2, _B2), ((_T, "b", "k"), (_T2, "b2", "k2")),
-                      kv_pairs=(("k", "b"), ("k2", "b2"))),
-    # the combinations the diagnosis tries (diagnose.py): Mohsenin's four-element Burgers
-    # body and the two-element chains with a free spring and/or a free dashpot
-    "burgers4": CreepModel("burgers4", "four-element Burgers body: free spring, Kelvin–Voigt "
-                           "and free dashpot in series", (_K_INST, _K, _B, _B_FLOW),
-                           ((_T, "b", "k"),), instant="k_inst", flow="b_flow"),
-    "kv2-instant": CreepModel("kv2-instant", "free spring and two Kelvin–Voigt elements in "
-                              "series", (_K_INST, _K, _B, _K2, _B2),
-                              ((_T, "b", "k"), (_T2, "b2", "k2")),
-                              kv_pairs=(("k", "b"), ("k2", "b2")), instant="k_inst"),
-    "kv2-flow": CreepModel("kv2-flow", "two Kelvin–Voigt elements and a free dashpot in series",
-                           (_K, _B, _K2, _B2, _B_FLOW), ((_T, "b", "k"), (_T2, "b2", "k2")),
-                           kv_pairs=(("k", "b"), ("k2", "b2")), flow="b_flow"),
-    "kv2-burgers4": CreepModel("kv2-burgers4", "free spring, two Kelvin–Voigt elements and a "
-                               "free dashpot in series", (_K_INST, _K, _B, _K2, _B2, _B_FLOW),
-                               ((_T, "b", "k"), (_T2, "b2", "k2")),
-                               kv_pairs=(("k", "b"), ("k2", "b2")), instant="k_inst",
-                               flow="b_flow"),
-}
+#: the creep models by name, one per chain of the catalogue
+CREEP_MODELS = {name: CreepModel.of(chain) for name, chain in CHAINS.items()}
 
 
 def chain_model(instant=False, n_kv=1, flow=False):
     """The name in :data:`CREEP_MODELS` of the series chain with a free spring (or not),
     ``n_kv`` Kelvin–Voigt elements (1 or 2) and a free dashpot (or not)."""
-    for name, model in CREEP_MODELS.items():
-        if (bool(model.instant), len(model.kv_pairs), bool(model.flow)) == (
-                bool(instant), int(n_kv), bool(flow)):
-            return name
-    raise ValueError(f"no creep model with instant={instant}, {n_kv} KV elements, flow={flow}")
+    if int(n_kv) not in (1, 2):
+        raise ValueError(f"no creep model with instant={instant}, {n_kv} KV elements, "
+                         f"flow={flow}")
+    present = {"instant": instant, "kv2": int(n_kv) == 2, "flow": flow}
+    return chain_of(name for name, there in present.items() if there)
 
 
 def chain_elements(name):

@@ -7,7 +7,7 @@ import warnings
 import pandas as pd
 
 from peachcal import paper
-from peachcal.lab.diagnose import diagnose_creep
+from peachcal.lab.diagnose import combined_model, diagnose_creep
 from peachcal.lab.synthetic import creep_test
 
 __all__ = ["flow_detection_power"]
@@ -25,6 +25,7 @@ def flow_detection_power(flow_shares, durations, noises, *, replicates=20, rate=
     flow_share, duration_s, noise_m, flow_at_end_m, named (share of replicates with
     viscous-flow named), named_or_ambiguous, other (another effect or unexplained
     named), replicates."""
+    flow_model, _ = combined_model(["viscous-flow"])
     rows = []
     for share in flow_shares:
         b_flow = 300.0 * k / share if share > 0 else None
@@ -33,7 +34,7 @@ def flow_detection_power(flow_shares, durations, noises, *, replicates=20, rate=
                 named = ambiguous = other = 0
                 for r in range(replicates):
                     truth = {"k": k, "b": b} | ({"b_flow": b_flow} if b_flow else {})
-                    test = creep_test(truth, model="burgers" if b_flow else "kv",
+                    test = creep_test(truth, model=flow_model if b_flow else "kv",
                                       duration=duration, rate=rate, noise=noise,
                                       force=force, seed=seed + r)
                     with warnings.catch_warnings():

@@ -1,5 +1,5 @@
 """The diagnosis of a creep fit: is the residual structured, and which effects of the
-catalogue (docs/formats.md, effect names) explain it?
+catalogue (lab/catalogue.EFFECTS; docs/formats.md, effect names) explain it?
 
 Each candidate effect is the fitted model augmented by one element or term; a
 candidate explains the residual when it lowers the BIC by at least
@@ -44,33 +44,20 @@ import numpy as np
 
 from peachcal.errors import PeachcalWarning
 from peachcal.files import REASON_SUFFIX, finite_or_null
-from peachcal.lab.creep import chain_elements, chain_model
-from peachcal.lab.fit import EXTRA_TERMS, fit_creep, fit_friction, information_criteria, model_curve
+from peachcal.lab import catalogue
+from peachcal.lab.fit import fit_creep, fit_friction, information_criteria, model_curve
 from peachcal.lab.noise import ar1_log_det, estimate_noise, prewhiten
 
 __all__ = ["CANDIDATES", "COINCIDENT_SHARE", "EFFECTS", "FRICTION_EFFECTS", "MAX_COMBINED",
-           "MIN_BIC_GAIN", "SECOND_LOAD_LEVEL", "SEPARATE_BY", "UNIDENTIFIABLE_SD",
+           "MIN_BIC_GAIN", "NOT_MATERIAL", "SECOND_LOAD_LEVEL", "SEPARATE_BY",
+           "UNIDENTIFIABLE_SD",
            "combined_model", "common_noise", "diagnose_creep", "diagnose_friction",
            "diagnose_load_levels",
            "joint_information", "one_load_level", "scored_bic"]
 
-#: creep effect names (the interface; docs/formats.md lists them)
-EFFECTS = ("instantaneous-elasticity", "viscous-flow", "second-retardation", "load-ramp",
-           "baseline-offset", "sensor-drift", "nonlinear-stiffness")
+#: creep effect names (the interface; docs/formats.md lists them), the catalogue's
+EFFECTS = tuple(catalogue.EFFECTS)
 UNEXPLAINED = "unexplained"
-
-#: effect -> (creep model, extra terms) added to the plain KV fit
-CANDIDATES = {
-    "instantaneous-elasticity": ("kv-instant", ()),
-    "viscous-flow": ("burgers", ()),
-    "second-retardation": ("kv2", ()),
-    "load-ramp": ("kv", ("ramp",)),
-    "baseline-offset": ("kv", ("offset",)),
-    "sensor-drift": ("kv", ("offset", "drift")),
-}
-#: effects of the sensor or of the load protocol, not of the flesh: named after the
-#: material effects when the two cannot be told apart
-NOT_MATERIAL = frozenset({"load-ramp", "baseline-offset", "sensor-drift"})
 
 #: BIC decrease that counts as strong evidence (Kass & Raftery 1995: > 10)
 MIN_BIC_GAIN = 10.0
@@ -83,27 +70,13 @@ MAX_COMBINED = 3
 SAMPLES_PER_PARAMETER = 20
 
 #: the measurement that separates two parts (elements or terms) that coincide on a
-#: protocol; in the order the sentences are joined
-SEPARATE_BY = {
-    frozenset({"instant", "offset"}): "an unloaded baseline before the load",
-    frozenset({"flow", "drift"}): "a recovery phase after unloading",
-    frozenset({"kv2", "flow"}): "a longer test or a recovery phase",
-    frozenset({"kv2", "drift"}): "a longer test or a recovery phase",
-    frozenset({"kv2", "instant"}): "a faster sampling of the load onset",
-    frozenset({"kv2", "offset"}): "an unloaded baseline before the load",
-    frozenset({"ramp", "instant"}): "a measured load history (a force_N column)",
-    frozenset({"ramp", "kv2"}): "a measured load history (a force_N column)",
-}
+#: protocol (each part's ``separate_by`` in the catalogue); in the order the sentences
+#: are joined
+SEPARATE_BY = {frozenset({part.name, other}): sentence
+               for part in catalogue.PARTS.values()
+               for other, sentence in part.separate_by.items()}
 _ANOTHER_PROTOCOL = ("another protocol: an unloaded baseline before the load, a recovery "
                      "phase after unloading, a longer test or a second load level")
-
-_MEANING = {
-    "k_inst": "instantaneous (elastic) spring in series: F/k_inst appears at once",
-    "b_flow": "series dashpot: viscous flow at F/b_flow, irrecoverable",
-    "k2": "second Kelvin–Voigt element (stiffness)",
-    "b2": "second Kelvin–Voigt element (damping)",
-    "t_rel2": "retardation time of the second element",
-}
 
 
 def _added_parameters(candidate, base):
@@ -111,30 +84,30 @@ def _added_parameters(candidate, base):
     for name, p in candidate.parameters.items():
         if name in base.parameters:
             continue
-        meaning = _MEANING.get(name)
-        if meaning is None:
-            meaning = next((s.meaning for s in EXTRA_TERMS.values() if s.name == name), "")
-        added[name] = {**p.to_dict(), "meaning": meaning}
+        spec = catalogue.PARAMETERS.get(name)
+        added[name] = {**p.to_dict(), "meaning": spec.meaning if spec else ""}
     return added
 
 
-def _parts(effects):
-    """The elements and terms a set of effects adds to the plain KV chain."""
-    parts = set()
-    for effect in effects:
-        model, extras = CANDIDATES[effect]
-        instant, n_kv, flow = chain_elements(model)
-        parts |= set(extras) | ({"instant"} if instant else set()) | (
-            {"kv2"} if n_kv > 1 else set()) | ({"flow"} if flow else set())
-    return frozenset(parts)
+_parts = catalogue.effect_parts
 
 
 def combined_model(effects):
     """(creep model name, extra terms) of a set of effects together: one chain with the
     union of their elements and terms (sensor-drift holds the offset's term)."""
     parts = _parts(effects)
-    model = chain_model("instant" in parts, 2 if "kv2" in parts else 1, "flow" in parts)
-    return model, tuple(e for e in EXTRA_TERMS if e in parts)
+    return (catalogue.chain_of(parts & set(catalogue.ELEMENTS)),
+            tuple(name for name in catalogue.TERMS if name in parts))
+
+
+#: effect -> (creep model, extra terms) added to the plain KV fit: the effects tried on
+#: one curve (those that add an element or a term)
+CANDIDATES = {name: combined_model([name]) for name, effect in catalogue.EFFECTS.items()
+              if effect.parts}
+#: effects of the sensor or of the load protocol, not of the flesh: named after the
+#: material effects when the two cannot be told apart
+NOT_MATERIAL = frozenset(name for name, effect in catalogue.EFFECTS.items()
+                         if not effect.material)
 
 
 def _redundant(effects):
@@ -226,6 +199,8 @@ def scored_bic(fit, noise):
 UNIDENTIFIABLE_SD = 1.0
 #: relative step of the finite-difference Jacobian (in log parameters)
 _STEP = 1e-5
+#: the terms the fit adds by itself (the onset): nuisances, left out of the joint model
+_AUTOMATIC = tuple(name for name, term in catalogue.TERMS.items() if term.automatic)
 
 
 def joint_information(fit, noise):
@@ -245,19 +220,22 @@ def joint_information(fit, noise):
     model, test, extras = fit.model, fit.test, fit.extras
     p = {name: par.value for name, par in fit.parameters.items()}
     response = float(np.ptp(fit.curve)) or 1.0
+    terms = [term for term in catalogue.TERMS.values()
+             if term.name in extras and not term.automatic]
     columns, names = [], []
-    for name in [s.name for s in model.fitted] + (["t_ramp"] if "ramp" in extras else []):
+    for name in [s.name for s in model.fitted] + [
+            term.parameter.name for term in terms if term.column is None]:
         up, down = dict(p), dict(p)
         up[name], down[name] = p[name] * (1 + _STEP), p[name] * (1 - _STEP)
         columns.append((model_curve(model, up, test, extras)
                         - model_curve(model, down, test, extras)) / (2 * _STEP))
         names.append(name)
-    if "offset" in extras:
-        columns.append(np.full(test.t.size, response))
-        names.append("x0")
-    if "drift" in extras:
-        columns.append((test.t - test.t[0]) * response / max(float(np.ptp(test.t)), 1e-300))
-        names.append("v_drift")
+    for term in terms:
+        if term.column is not None:  # per the whole response over the column's span
+            column = term.column(test)
+            span = max(float(np.max(np.abs(column))), 1e-300)
+            columns.append(column * response / span)
+            names.append(term.parameter.name)
     phi = noise["phi"] if noise is not None and noise["model"] == "ar1" else 0.0
     sigma = (noise or {}).get("sigma") or fit.statistics["rmse"]
     jacobian = np.column_stack([prewhiten(c, test.t, phi) for c in columns]) / sigma
@@ -270,7 +248,7 @@ def joint_information(fit, noise):
             f"singular: the Fisher information's smallest eigenvalue is {values[0]:.3g} "
             f"(zero to round-off), so {' and '.join(weakest) or 'a combination'} cannot be "
             "told apart on this test")}
-    return {"model": _chain_name(fit, skip=("onset",)),
+    return {"model": _chain_name(fit, skip=_AUTOMATIC),
             "identifiable": bool(sd["weakest_sd"] is not None
                                  and sd["weakest_sd"] <= UNIDENTIFIABLE_SD),
             **sd, "weakest": weakest}
@@ -292,8 +270,8 @@ def diagnose_creep(test, base=None):
     fit_chain = _fitter(test)
     fits = {frozenset(): base}  # frozenset of effects -> fit
     for effect, (model, extras) in CANDIDATES.items():
-        if effect == "load-ramp" and not test.step_load:
-            continue  # a measured load history already holds the ramp
+        if catalogue.EFFECTS[effect].step_load_only and not test.step_load:
+            continue  # a measured load history already holds it (the ramp)
         fits[frozenset({effect})] = fit_chain(model, extras)
     _combine(test, fits, fit_chain)
     # every explanation scored under one noise model, then the rule
@@ -388,12 +366,14 @@ def _combine(test, fits, fit_chain):
         """Fit ``key``; True when it earned its place but leaves a structured residual."""
         if key in fits or _redundant(key):
             return False
-        if key & whitened and len(key - NOT_MATERIAL) > 1 and "second-retardation" in key:
-            # a material element that whitens alone is not joined by a second KV element:
-            # that pair's only freedom is the degenerate limit (a second KV element as
-            # fast as a spring or as slow as a dashpot), which costs thousands of
-            # iterations. Spring and dashpot are tried together: under correlated noise
-            # either alone can look white on a Burgers body
+        if key & whitened and len(key - NOT_MATERIAL) > 1 and any(
+                catalogue.EFFECTS[e].degenerate_with_material for e in key):
+            # a material element that whitens alone is not joined by a second KV element
+            # (the catalogue's degenerate_with_material): that pair's only freedom is the
+            # degenerate limit (a second KV element as fast as a spring or as slow as a
+            # dashpot), which costs thousands of iterations. Spring and dashpot are tried
+            # together: under correlated noise either alone can look white on a Burgers
+            # body
             return False
         fitted = fits[key] = fit_chain(*combined_model(key))
         earned = min(gain(fitted, fits[frozenset(p)]) for p in combinations(key, len(key) - 1)

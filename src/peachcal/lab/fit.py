@@ -17,8 +17,9 @@ import statsmodels.api as sm
 from peachcal.errors import FitError, InputError, PeachcalWarning
 from peachcal.files import REASON_SUFFIX
 from peachcal.lab import noise as _noise
-from peachcal.lab.creep import CREEP_MODELS, ParameterSpec, creep_response
-from peachcal.lab.projection import load_path, projected_start
+from peachcal.lab.catalogue import CHAINS, TERMS, chain_of
+from peachcal.lab.creep import CREEP_MODELS, creep_response
+from peachcal.lab.projection import linear_terms, load_path, projected_start
 
 __all__ = [
     "CreepFit",
@@ -155,38 +156,8 @@ def _kv_guess(test):
     return k, k * tau
 
 
-def _seeds(model, kv_fit):
-    """Starting points for the richer models, from the plain KV fit."""
-    k, b = kv_fit["k"], kv_fit["b"]
-    tau, duration = b / k, kv_fit["duration"]
-    if model.name == "kv":
-        return [{"k": k, "b": b}]
-    if model.name == "kv-instant":
-        return [{"k_inst": 10 * k, "k": 1.1 * k, "b": 1.1 * b},
-                {"k_inst": 3 * k, "k": 1.5 * k, "b": 1.5 * b}]
-    if model.name == "burgers":
-        return [{"k": 1.1 * k, "b": b, "b_flow": 20 * k * duration},
-                {"k": 1.5 * k, "b": b, "b_flow": 3 * k * duration}]
-    if model.name == "kv2":
-        return [{"k": 2 * k, "b": 2 * k * tau / 3, "k2": 2 * k, "b2": 2 * k * 3 * tau},
-                {"k": 1.2 * k, "b": 1.2 * k * tau / 2, "k2": 6 * k, "b2": 6 * k * 5 * tau},
-                {"k": 6 * k, "b": 6 * k * tau / 5, "k2": 1.2 * k, "b2": 1.2 * k * 1.5 * tau}]
-    if model.name == "burgers4":  # the KV fit takes the free spring and flow in its k
-        return [{"k_inst": 5 * k, "k": 1.5 * k, "b": 1.5 * b, "b_flow": 5 * k * duration},
-                {"k_inst": 10 * k, "k": 1.2 * k, "b": 1.2 * b, "b_flow": 20 * k * duration}]
-    if model.name in ("kv2-instant", "kv2-flow", "kv2-burgers4"):
-        scale = (1.25 if model.instant else 1.0) * (1.1 if model.flow else 1.0)
-        seeds = []
-        for seed in _seeds(CREEP_MODELS["kv2"], kv_fit):
-            seed = {name: scale * value for name, value in seed.items()}
-            if model.instant:
-                seed["k_inst"] = 5 * k
-            if model.flow:
-                seed["b_flow"] = 10 * k * duration
-            seeds.append(seed)
-        return seeds
-    raise ValueError(f"no starting points for model {model.name!r}")
-
+#: the paper's chain, the KV element alone
+PLAIN = chain_of(())
 
 #: function evaluations per varied parameter (plus one) of the polish from a projected
 #: start: from the projected optimum leastsq converges in a few iterations (5-30
@@ -194,16 +165,9 @@ def _seeds(model, kv_fit):
 POLISH_EVALUATIONS = 60
 
 
-#: terms beyond the constitutive model that a diagnosis may add (diagnose.py)
-EXTRA_TERMS = {
-    "offset": ParameterSpec("x0", "m", "sensor", "displacement offset of the sensor zero"),
-    "drift": ParameterSpec("v_drift", "m/s", "sensor", "sensor drift, linear in time"),
-    "ramp": ParameterSpec("t_ramp", "s", "load",
-                          "rise time of a load declared as a step (linear ramp)"),
-    "onset": ParameterSpec("t_on", "s", "load",
-                           "time the load landed, between the last unloaded and the first "
-                           "loaded sample of a force history (CreepTest.onset_window)"),
-}
+#: terms beyond the constitutive model that a diagnosis may add (lab/catalogue.TERMS):
+#: extra name -> its parameter
+EXTRA_TERMS = {name: term.parameter for name, term in TERMS.items()}
 
 
 def model_curve(model, p, test, extras=()):
@@ -214,21 +178,21 @@ def model_curve(model, p, test, extras=()):
     ``t_on`` and steps there to the first loaded sample's value, in place of the linear
     rise between the last unloaded and the first loaded sample. A declared step's
     sample at t = 0 (``test.zero_sample``) is taken on the side of the jump it lies
-    nearer: the baseline level (0, or x0 with ``offset``) or F*J(0+).
+    nearer: the baseline level (0, or x0 with ``offset``: the linear terms there) or
+    F*J(0+).
     """
     t, force, step, inserted = load_path(test, p, extras)
     x = creep_response(model, p, t, force, step)
     if inserted is not None:
         x = np.delete(x, inserted)
+    linear = [(p[term.parameter.name], term.column(test)) for term in linear_terms(extras)]
     if test.zero_sample is not None and x[0] != 0.0:
-        level = p["x0"] if "offset" in extras else 0.0
+        level = sum(value * column[0] for value, column in linear)
         if abs(test.x[0] - level) < abs(test.x[0] - level - x[0]):
             x = x.copy()
             x[0] = 0.0  # recorded before the load landed
-    if "offset" in extras:
-        x = x + p["x0"]
-    if "drift" in extras:
-        x = x + p["v_drift"] * (test.t - test.t[0])
+    for value, column in linear:
+        x = x + value * column
     return x
 
 
@@ -238,48 +202,43 @@ def _minimize(model, test, start, extras=(), max_nfev=None):
         params.add(spec.name, value=start[spec.name], min=0.0)
     for spec, num, den in model.derived:
         params.add(spec.name, expr=f"{num}/{den}")
-    if "offset" in extras:
-        params.add("x0", value=start.get("x0", float(test.x[0]) if not test.step_load
-                                         else 0.0))
-    if "drift" in extras:
-        params.add("v_drift", value=start.get("v_drift", 0.0))
-    if "ramp" in extras:
-        lo, hi = 1e-3 * test.load_duration, 0.2 * test.load_duration
-        # strictly inside its bounds: leastsq's bound transform cannot leave a bound
-        value = float(np.clip(start.get("t_ramp", 0.02 * test.load_duration), 1.01 * lo,
-                              0.99 * hi))
-        params.add("t_ramp", value=value, min=lo, max=hi)
-    if "onset" in extras:
-        # with an instant spring and no unloading, the onset trades exactly against
-        # k_inst and k (a later onset reads as a larger jump and a smaller creep
-        # amplitude): it is then fixed in the middle of its window, not fitted
-        lo, hi = test.onset_window
-        free = not model.instant or test.recovery.any()
-        t_on = start.get("t_on", 0.5 * (lo + hi)) if free else 0.5 * (lo + hi)
-        params.add("t_on", value=t_on, min=lo, max=hi, vary=free)
+    located = []  # the automatic terms fitted: a value at a bound is fixed there
+    for term in (t for t in TERMS.values() if t.name in extras):
+        name = term.parameter.name
+        held = term.held is not None and term.held(model, test)
+        value = term.start(test) if held else start.get(name, term.start(test))
+        lo, hi = term.bounds(test) if term.bounds is not None else (-np.inf, np.inf)
+        if term.bounds is not None and not term.automatic:
+            # strictly inside its bounds: leastsq's bound transform cannot leave a bound
+            value = float(np.clip(value, 1.01 * lo, 0.99 * hi))
+        params.add(name, value=value, min=lo, max=hi, vary=not held)
+        if term.automatic and not held:
+            located.append((name, lo, hi))
 
     def residual(p):
         return model_curve(model, p.valuesdict(), test, extras) - test.x
 
     if not np.all(np.isfinite(residual(params))):
         raise FitError(f"{test.source}: the {model.name} model is not finite at its start")
-    if "onset" in extras and free:
+    if located:
         # without a projected start (lab/projection.py), the trust-region least squares
         # finds the onset's region first (it handles the bounds natively; leastsq's
         # transformed bound crawls towards an onset at a bound, slowly); an onset at a
         # bound is then fixed there (no standard error: singular covariance), and
         # leastsq refits from that point
-        if "t_on" not in start:
+        if any(name not in start for name, _, _ in located):
             params = lmfit.minimize(residual, params, method="least_squares").params
-        t_on = params["t_on"].value
-        side = lo if t_on - lo < hi - t_on else hi
-        if abs(t_on - side) < 1e-3 * (hi - lo):
-            params["t_on"].set(value=side, vary=False)
+        for name, lo, hi in located:
+            value = params[name].value
+            side = lo if value - lo < hi - value else hi
+            if abs(value - side) < 1e-3 * (hi - lo):
+                params[name].set(value=side, vary=False)
     nvarys = sum(p.vary and p.expr is None for p in params.values())
     result = lmfit.minimize(residual, params, method="leastsq",
                             max_nfev=None if max_nfev is None else max_nfev * (nvarys + 1))
-    if "onset" in extras and not result.params["t_on"].vary:
-        result.params["t_on"].stderr = None  # not fitted
+    for term in (t for t in TERMS.values() if t.name in extras and t.automatic):
+        if not result.params[term.parameter.name].vary:
+            result.params[term.parameter.name].stderr = None  # not fitted
     return result
 
 
@@ -304,14 +263,16 @@ def fit_creep(test, model="kv", extras=(), locate_onset=True, seeds=True):
         raise InputError(f"{n} samples are too few to fit the {model} model",
                          file=test.source)
     extras = tuple(extras)
-    if "onset" in extras and test.onset_window is None:
-        raise InputError("the onset term needs a force history whose load lands between "
-                         "an unloaded and a loaded sample", file=test.source, key="force_N")
-    if locate_onset and test.onset_window is not None and "onset" not in extras:
-        extras = (*extras, "onset")
-    load_terms = ("onset",) if "onset" in extras else ()
+    for term in TERMS.values():
+        if term.name in extras and term.requires and not term.applies(test):
+            reason, key = term.requires
+            raise InputError(f"the {term.name} term needs {reason}", file=test.source, key=key)
+    if locate_onset:  # the automatic terms: the load's onset
+        extras += tuple(term.name for term in TERMS.values()
+                        if term.automatic and term.name not in extras and term.applies(test))
+    load_terms = tuple(name for name in extras if TERMS[name].automatic)
     k0, b0 = _kv_guess(test)
-    if model == "kv" and extras == load_terms:
+    if model == PLAIN and extras == load_terms:
         result = _minimize(spec, test, {"k": k0, "b": b0}, load_terms)
     else:
         # the variable-projection start (lab/projection.py), polished by a short
@@ -323,16 +284,28 @@ def fit_creep(test, model="kv", extras=(), locate_onset=True, seeds=True):
         tries = [] if guess is None else [_minimize(spec, test, guess, extras,
                                                     max_nfev=POLISH_EVALUATIONS)]
         if not tries or (seeds and not tries[0].success):
-            kv = _minimize(CREEP_MODELS["kv"], test, {"k": k0, "b": b0}, load_terms)
-            start = {"k": kv.params["k"].value, "b": kv.params["b"].value,
-                     "duration": duration}
-            tries += [_minimize(spec, test, s, extras) for s in _seeds(spec, start)]
+            kv = _minimize(CREEP_MODELS[PLAIN], test, {"k": k0, "b": b0}, load_terms)
+            tries += [_minimize(spec, test, s, extras) for s in CHAINS[model].seeds(
+                kv.params["k"].value, kv.params["b"].value, duration)]
         result = min(tries, key=lambda r: (not r.success, r.chisqr))
-        if model == "kv2" and result.params["t_rel"].value > result.params["t_rel2"].value:
-            swapped = {"k": result.params["k2"].value, "b": result.params["b2"].value,
-                       "k2": result.params["k"].value, "b2": result.params["b"].value}
-            result = _minimize(spec, test, swapped, extras)
+        if CHAINS[model].ordered:
+            result = _in_order(spec, test, result, extras)
     return _creep_report(test, spec, result, extras)
+
+
+def _in_order(spec, test, result, extras):
+    """``result``, or the refit with the KV elements in order of their retardation
+    times where the fit left them out of it."""
+    kvs = [e for e in spec.parts if e.kind == "kv"]
+    times = [result.params[e.time.name].value for e in kvs]
+    order = sorted(range(len(kvs)), key=times.__getitem__)
+    if order == list(range(len(kvs))):
+        return result
+    start = {p.name: result.params[p.name].value for p in spec.fitted}
+    for element, source in zip(kvs, (kvs[i] for i in order), strict=True):
+        for p, q in zip(element.parameters, source.parameters, strict=True):
+            start[p.name] = result.params[q.name].value
+    return _minimize(spec, test, start, extras)
 
 
 def _creep_report(test, spec, result, extras=()):

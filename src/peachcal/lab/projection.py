@@ -29,12 +29,11 @@ element (:data:`ABSENT`) that the full fit may keep or revive.
 """
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 from scipy.optimize import least_squares, lsq_linear
 
-from peachcal.lab.superposition import kv_history
+from peachcal.lab.catalogue import TERMS
 
-__all__ = ["ABSENT", "load_path", "projected_start"]
+__all__ = ["ABSENT", "linear_terms", "load_path", "projected_start"]
 
 #: compliance of an element the data do not support, relative to the plain KV's
 ABSENT = 1e-2
@@ -46,37 +45,36 @@ _GRID = 16
 
 def load_path(test, times, extras):
     """(t, force, step, inserted indices) of the load a chain with the extra terms
-    ``extras`` feels, for the load times in ``times`` (``t_ramp``, ``t_on``): a declared
-    step ramped over t_ramp; a force history whose load lands at t_on (two knots
-    inserted at ``inserted``, to be deleted from the response); else the test's own.
-    lab/fit.model_curve and the projection both build the load here."""
-    if "ramp" in extras and test.step_load:
-        return test.t, test.force * np.clip(test.t / times["t_ramp"], 0.0, 1.0), False, None
-    if "onset" in extras and "t_on" in times:
-        i = test.onset_index
-        t = np.insert(test.t, i, [times["t_on"], times["t_on"]])
-        return t, np.insert(test.force, i, [0.0, test.force[i]]), False, [i, i + 1]
+    ``extras`` feels, for the load times in ``times`` (``t_ramp``, ``t_on``): the load
+    of the first load-time term of the catalogue (lab/catalogue.TERMS) among ``extras``
+    that applies to the test (a declared step ramped over t_ramp; a force history whose
+    load lands at t_on, two knots inserted at ``inserted``, to be deleted from the
+    response); else the test's own. lab/fit.model_curve and the projection both build
+    the load here."""
+    for term in TERMS.values():
+        if (term.load is not None and term.name in extras and term.parameter.name in times
+                and term.applies(test)):
+            return term.load(test, times[term.parameter.name])
     return test.t, test.force, test.step_load, None
 
 
+def linear_terms(extras):
+    """The linear terms (offset, drift) among ``extras``, in the catalogue's order."""
+    return [term for term in TERMS.values() if term.column is not None and term.name in extras]
+
+
 def _columns(model, test, extras, taus, times):
-    """Design matrix: one column per compliance (instant, KV elements, flow), then the
-    offset and the drift; and the lower bounds (0 for compliances, -inf otherwise)."""
+    """Design matrix: one column per compliance (the chain's elements: spring, KV
+    elements at the retardation times ``taus``, dashpot), then the linear terms; and the
+    lower bounds (0 for compliances, -inf otherwise)."""
     t, force, step, inserted = load_path(test, times, extras)
-    columns = []
-    if model.instant:
-        columns.append(force)
-    for tau in taus:
-        columns.append(-force * np.expm1(-t / tau) if step else kv_history(t, force, tau))
-    if model.flow:
-        columns.append(force * t if step else cumulative_trapezoid(force, t, initial=0.0))
+    taus = iter(taus)
+    columns = [element.column(t, force, step, next(taus) if element.kind == "kv" else None)
+               for element in model.parts]
     if inserted is not None:
         columns = [np.delete(c, inserted) for c in columns]
     n_compliance = len(columns)
-    if "offset" in extras:
-        columns.append(np.ones_like(test.t))
-    if "drift" in extras:
-        columns.append(test.t - test.t[0])
+    columns += [term.column(test) for term in linear_terms(extras)]
     lower = np.r_[np.zeros(n_compliance), np.full(len(columns) - n_compliance, -np.inf)]
     return np.column_stack(columns), lower
 
@@ -116,18 +114,17 @@ def projected_start(model, test, extras, kv):
     duration = kv["duration"]
     dt = float(np.median(np.diff(test.t)))
     tau_lo, tau_hi = max(dt / 2, duration * 1e-4), 10 * duration
-    # the nonlinear times, as (name, start, lower, upper), searched in these variables
-    load = []
-    if "ramp" in extras and test.step_load:
-        load.append(("t_ramp", 0.02 * duration, 1e-3 * duration, 0.2 * duration))
-    if "onset" in extras and test.onset_window is not None and (
-            not model.instant or test.recovery.any()):
-        lo, hi = test.onset_window
-        load.append(("t_on", 0.5 * (lo + hi), lo, hi))
-    fixed = {}
-    if "onset" in extras and test.onset_window is not None and not any(
-            name == "t_on" for name, *_ in load):
-        fixed["t_on"] = 0.5 * sum(test.onset_window)
+    # the nonlinear times, as (name, start, lower, upper), searched in these variables;
+    # a held one is fixed at its start
+    load, fixed = [], {}
+    for term in TERMS.values():
+        if term.load is None or term.name not in extras or not term.applies(test):
+            continue
+        name, start = term.parameter.name, term.start(test)
+        if term.held is not None and term.held(model, test):
+            fixed[name] = start
+        else:
+            load.append((name, start, *term.bounds(test)))
 
     def unpack(z):
         taus = np.sort(np.exp(z[:n_kv]))
@@ -160,16 +157,11 @@ def projected_start(model, test, extras, kv):
     absent = ABSENT / kv["k"]
     c = list(c)
     start = {}
-    if model.instant:
-        start[model.instant] = 1.0 / max(c.pop(0), absent)
-    for (k_name, b_name), tau in zip(model.kv_pairs, taus, strict=True):
-        k = 1.0 / max(c.pop(0), absent)
-        start[k_name], start[b_name] = k, k * float(tau)
-    if model.flow:
-        start[model.flow] = 1.0 / max(c.pop(0), absent / duration)
-    if "offset" in extras:
-        start["x0"] = float(c.pop(0))
-    if "drift" in extras:
-        start["v_drift"] = float(c.pop(0))
+    taus = iter(taus)
+    for element in model.parts:
+        start.update(element.from_compliance(
+            c.pop(0), next(taus) if element.kind == "kv" else None, absent, duration))
+    for term in linear_terms(extras):
+        start[term.parameter.name] = float(c.pop(0))
     start.update(times)
     return start

@@ -10,6 +10,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from peachcal import paper
+from peachcal.lab.catalogue import EFFECTS, ELEMENTS, TERMS, chain_of, effect_parts
 from peachcal.lab.creep import CREEP_MODELS, creep_response
 from peachcal.lab.records import CreepTest, FrictionTest
 from peachcal.units import G0
@@ -176,14 +177,10 @@ def write_friction_csv(path, test, *, metadata=None, container_mass=0.0, tare=0.
 
 # --- the diagnosis benchmark's curves ----------------------------------------------------
 
-#: the size of each effect in a diagnosis case: fruit-like, each well above the noise
-DIAGNOSIS_SIZES = {"instantaneous-elasticity": {"k_inst": 5 * paper.K},
-                   # flow over the 300 s hold: 10 % of F/k
-                   "viscous-flow": {"b_flow": 300.0 * paper.K / 0.10},
-                   "second-retardation": {"k2": 3 * paper.K, "b2": 3 * paper.K * 150.0},
-                   "load-ramp": {"ramp": 10.0},
-                   "baseline-offset": {"offset": 5e-5},
-                   "sensor-drift": {"drift": 5e-5 / 300.0}}
+#: the size of each effect in a diagnosis case (the catalogue's: fruit-like, each well
+#: above the noise), by parameter
+DIAGNOSIS_SIZES = {name: dict(effect.size) for name, effect in EFFECTS.items()
+                   if effect.size is not None}
 DIAGNOSIS_EFFECTS = tuple(DIAGNOSIS_SIZES)
 #: a declared step; an unloaded baseline then a step (force column); creep–recovery
 DIAGNOSIS_PROTOCOLS = ("declared-step", "baseline-step", "creep-recovery")
@@ -194,7 +191,8 @@ def diagnosis_truths(protocol):
     load history holds its own ramp)."""
     from itertools import combinations
 
-    usable = [e for e in DIAGNOSIS_EFFECTS if protocol == "declared-step" or e != "load-ramp"]
+    usable = [e for e in DIAGNOSIS_EFFECTS
+              if protocol == "declared-step" or not EFFECTS[e].step_load_only]
     return [(), *((e,) for e in usable), *combinations(usable, 2)]
 
 
@@ -205,22 +203,18 @@ def diagnosis_case(effects, protocol, phi, seed, *, noise=2e-6):
     10 Hz; 30 s of baseline before a force column's step; 300 s of recovery after a
     creep–recovery test's unloading), sensor noise of sd ``noise`` [m], AR(1) with
     lag-1 correlation ``phi``. Seeded: ``seed``."""
-    from peachcal.lab.creep import chain_model
-
     params = {"k": paper.K, "b": paper.B}
+    terms = {}  # creep_test's keywords of the terms
+    synthetic = {term.parameter.name: term.synthetic for term in TERMS.values()}
     for effect in effects:
-        params.update({k: v for k, v in DIAGNOSIS_SIZES[effect].items()
-                       if k not in ("ramp", "offset", "drift")})
-    model = chain_model("instantaneous-elasticity" in effects,
-                        2 if "second-retardation" in effects else 1, "viscous-flow" in effects)
+        for name, value in DIAGNOSIS_SIZES[effect].items():
+            if name in synthetic:
+                terms[synthetic[name]] = value
+            else:
+                params[name] = value
+    model = chain_of(effect_parts(effects) & set(ELEMENTS))
     step = protocol == "declared-step"
     return creep_test(params, model=model, seed=seed, noise=noise, phi=phi,
-                      ramp=DIAGNOSIS_SIZES["load-ramp"]["ramp"] if "load-ramp" in effects
-                      else 0.0,
                       baseline=0.0 if step else 30.0,
                       recovery=300.0 if protocol == "creep-recovery" else 0.0,
-                      declare_step=step,
-                      offset=DIAGNOSIS_SIZES["baseline-offset"]["offset"]
-                      if "baseline-offset" in effects else 0.0,
-                      drift=DIAGNOSIS_SIZES["sensor-drift"]["drift"]
-                      if "sensor-drift" in effects else 0.0)
+                      declare_step=step, **terms)

@@ -8,6 +8,7 @@ import numpy as np
 
 from peachcal import __version__
 from peachcal.files import shipped_data_dir
+from peachcal.lab.catalogue import CHAINS
 from peachcal.lab.fit import STRUCTURE_ALPHA
 from peachcal.paper import MU_PEACH, B, K
 from peachcal.report.close_loop import close_loop_markdown
@@ -16,6 +17,8 @@ from peachcal.report.diagnosis import findings, population_findings
 __all__ = ["box_section", "close_loop_section", "ensemble_section", "growth", "lab_section",
            "truck_section"]
 
+#: the creep models one element richer than the paper's (kv-instant, burgers, kv2)
+RICHER_MODELS = tuple(name for name, chain in CHAINS.items() if len(chain.elements) == 1)
 #: a change over the durations below this [mm] is no growth (the close-loop trace's
 #: relevance threshold)
 GROWTH_MM = 0.05
@@ -293,7 +296,7 @@ def lab_section(creep_doc, friction_doc, calibration, dem, data_dir):
         ("Specimens whose KV residual is structured (runs or Ljung–Box test, "
          f"at {STRUCTURE_ALPHA:g} together, Bonferroni): "
          + ", ".join(structured) + ". A plain KV contact misses something in these curves; "
-         "`fit-creep --model kv-instant | burgers | kv2` fits the richer models."
+         f"`fit-creep --model {' | '.join(RICHER_MODELS)}` fits the richer models."
          ) if structured else "No KV residual shows structure.",
         "",
         "What the diagnosis says, per specimen:",
