@@ -16,9 +16,9 @@ __all__ = ["calibrate_dem_cmd", "fit_creep_cmd", "fit_friction_cmd"]
 
 
 def _creep_models():
-    from peachcal.lab.creep import CREEP_MODELS
+    from peachcal.lab.catalogue import MODEL_NAMES
 
-    return CREEP_MODELS
+    return MODEL_NAMES
 
 
 def _friction_models():

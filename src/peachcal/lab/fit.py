@@ -1,4 +1,4 @@
-"""Fits of the lab tests: creep (lmfit, any model of :mod:`models.creep`) and
+"""Fits of the lab tests: creep (lmfit, any model of :mod:`peachcal.lab.catalogue`) and
 shear-box friction (statsmodels OLS).
 
 Standard errors come from the covariance of the least-squares fit scaled by the
