@@ -44,9 +44,10 @@ FIXED, SINE, TRACE, LOADED, STREAM = 0, 1, 2, 3, 4
 # contact states
 INACTIVE, STICK, SLIP, CLIPPED = 0, 1, 2, 3
 
-#: the columns of the law table, named after dem.contact.LAW_FIELDS (its order); a test
-#: checks that the names follow the tuple
-KN, CN, KS, CS, MU, K_INST, KN2, CN2, C_FLOW = range(len(LAW_FIELDS))
+#: the columns of the law table that the kernels name, from dem.contact.LAW_FIELDS (a
+#: new field's column is LAW_FIELDS.index(name) where its term is: law.py)
+KN, CN, KS, CS, MU, K_INST, KN2, CN2, C_FLOW = (LAW_FIELDS.index(name) for name in (
+    "kn", "cn", "ks", "cs", "mu", "k_inst", "kn2", "cn2", "c_flow"))
 
 # columns of the chain table (law.chain_table)
 INV_K_INST, C_INST, C_KV2, INV_DEN, B_CHAIN, KV2_GAIN, FLOW_STEP = range(7)
