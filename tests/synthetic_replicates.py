@@ -1,4 +1,4 @@
-"""Synthetic replicate results, shaped like ``box.ensemble.run_replicate``'s, and the
+"""Synthetic replicates, shaped like ``box.ensemble.run_replicate``'s, and the
 driver's peak memory while it stores and aggregates them: shared by the ensemble's
 memory test and ``benchmarks/bench_ensemble.py --memory``. No DEM box is run.
 
@@ -18,6 +18,7 @@ import pandas as pd
 import pyarrow as pa
 
 from peachcal.box import ensemble as ens
+from peachcal.box.result import BoxResult
 
 #: the synthetic box: layers, rows, columns, snapshots [s]
 LAYERS, ROWS, COLUMNS = 2, 4, 3
@@ -28,8 +29,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def synthetic_result(index, rng):
-    """Replicate ``index``'s result {replicate, seed, summary, deformations, fruits} as
-    a worker returns it, its numbers drawn from ``rng``."""
+    """Replicate ``index`` as a worker returns it (box.ensemble.Replicate: its tables in
+    memory, no scene), its numbers drawn from ``rng``."""
     per_layer = ROWS * COLUMNS
     rows = []
     for snap in SNAPSHOTS_S:
@@ -51,12 +52,15 @@ def synthetic_result(index, rng):
                            "cn_N_s_m": rng.lognormal(np.log(38750.0), 0.1, n),
                            "c_flow_N_s_m": np.zeros(n),
                            "below": np.r_[-np.ones(per_layer, int), np.arange(per_layer)]})
+    damage = pd.DataFrame({"fruit_id": np.arange(1, n + 1), "layer": fruits.layer,
+                           "row": fruits.row, "col": fruits.col,
+                           "dissipated_J": rng.lognormal(np.log(1e-3), 0.3, n)})
     seed = int(rng.integers(2**32))
-    return {"replicate": index, "seed": seed,
-            "summary": {"peachcal_version": "synthetic", "seed": seed, "steps": 1000,
-                        "dt_s": 1e-4, "wall_time_s": 1.0},
-            "deformations": pd.DataFrame(rows).to_csv(index=False, float_format="%.6g"),
-            "fruits": fruits.to_csv(index=False, float_format="%.6g")}
+    summary = {"peachcal_version": "synthetic", "seed": seed, "steps": 1000, "dt_s": 1e-4,
+               "wall_time_s": 1.0}
+    return ens.Replicate(index=index, seed=seed, result=BoxResult(
+        config=None, deformations=pd.DataFrame(rows), fruits=fruits, damage=damage,
+        summary=summary))
 
 
 def driver_peak(out_dir, n, seed=SEED):

@@ -24,8 +24,9 @@ from pathlib import Path
 
 from peachcal.errors import InputError
 
-__all__ = ["REASON_SUFFIX", "check_finite", "default_scene", "dump_json", "dump_yaml", "emit",
-           "finite_or_null", "open_atomic", "read_yaml", "shipped_data_dir", "write_atomic"]
+__all__ = ["REASON_SUFFIX", "atomic_path", "check_finite", "default_scene", "dump_json",
+           "dump_yaml", "emit", "finite_or_null", "open_atomic", "read_yaml", "shipped_data_dir",
+           "write_atomic"]
 
 #: the key beside a quantity written as null because it is infinite or undefined
 #: (``weakest_sd: null``, ``weakest_sd_reason: "singular: ..."``) says why
@@ -139,21 +140,34 @@ def _umask():
 
 
 @contextlib.contextmanager
-def open_atomic(path, mode="w"):
-    """A file open for writing (``mode`` "w" or "wb") on a temporary file in ``path``'s
-    folder that replaces ``path`` when the block ends, and is removed if it raises; the
-    file gets mode 0666 less the umask, as ``open`` would give it. For a file written
-    piece by piece (a table streamed in batches)."""
+def atomic_path(path):
+    """A temporary file name in ``path``'s folder (with ``path``'s suffix) for a writer
+    that takes only a file name (a library's, np.savez's, meshio's): the file written
+    there replaces ``path`` when the block ends, with mode 0666 less the umask, as
+    ``open`` would give it; it is removed if the block raises. The one place that moves
+    a written file into place: :func:`open_atomic` and :func:`write_atomic` go through it."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix,
+                               dir=path.parent or ".")
+    os.close(fd)
     try:
-        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as fh:
-            yield fh
+        yield Path(tmp)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def open_atomic(path, mode="w"):
+    """A file open for writing (``mode`` "w" or "wb") on a temporary file in ``path``'s
+    folder that replaces ``path`` when the block ends, and is removed if it raises
+    (:func:`atomic_path`). For a file written piece by piece (a table streamed in
+    batches, a Parquet or npz writer given a file object)."""
+    with (atomic_path(path) as tmp,
+          open(tmp, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as fh):
+        yield fh
 
 
 def write_atomic(path, data):

@@ -88,11 +88,11 @@ from peachcal.box.flow import (
     with_flow,
 )
 from peachcal.box.measured import read_measured
-from peachcal.box.observable import observable, retardation_times
-from peachcal.box.run import run_box
+from peachcal.box.observable import observable, observed_replicates, retardation_times
+from peachcal.box.result import read_deformations, write_run
+from peachcal.box.run import simulate
 from peachcal.box.scores import band_check, comparison, ensemble_bands, errors
 from peachcal.box.trace import trace
-from peachcal.box.validate import observed_ensemble
 from peachcal.errors import InputError, SimulationError
 from peachcal.files import dump_json, dump_yaml, write_atomic
 from peachcal.paper import TOLERANCE_MM
@@ -275,7 +275,7 @@ def _check_before_run(before_run, out_dir, durations, config, seed):
         if not (before_run / name).is_file():
             raise InputError(f"no {name}: not a finished simulate-box run folder",
                              file=before_run)
-    frame = pd.read_csv(before_run / "deformations.csv")
+    frame = read_deformations(before_run)
     missing = [d for d in durations if not np.isclose(frame.snapshot_s, d).any()]
     if missing:
         raise InputError(f"the before run has no snapshot at {missing[0]:g} s",
@@ -318,18 +318,21 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
         folder = runs / label
         if ensemble is None:
             report = None if progress is None else (lambda t, _total: progress(label, t, total))
-            run_box(variant, config, folder, seed=seed, dt=dt, progress=report,
-                    render=render_run)
-            tau = float(np.max(list(retardation_times(folder, params).values())))
-            seen[label] = _Seen(observable(folder, params, after_s), None, tau,
+            result = simulate(variant, config, seed=seed, dt=dt, folder=folder,
+                              progress=report)
+            write_run(result, folder, render=render_run)
+            tau = float(np.max(list(retardation_times(result, params).values())))
+            seen[label] = _Seen(observable(result, params, after_s), None, tau,
                                 f"runs/{label}")
             return seen[label]
         n = ensemble["replicates"]
         report = None if progress is None else (lambda done, _n: progress(label, done, n))
+        arrived = []
         result = run_ensemble(variant, config, folder, replicates=n, seed=seed,
                               vary=ENSEMBLE_VARY, client=ensemble["client"],
                               workers=ensemble["workers"], scheduler=ensemble["scheduler"],
-                              dt=dt, progress=report, render=ensemble["render"])
+                              dt=dt, progress=report, render=ensemble["render"],
+                              keep=lambda r: arrived.append((r.index, r.result)))
         if result["failed"]:
             failed[label] = result["failed"]
         if result["completed"] < 2:
@@ -337,7 +340,7 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
                             for f in result["failed"][:1]) or "none ran"
             raise SimulationError(f"{label}: {result['completed']} of {n} replicates "
                                   f"completed ({why}); a spread needs 2")
-        members, tau = observed_ensemble(folder, after_s, params)
+        members, tau = observed_replicates(arrived, params, after_s)
         seen[label] = _Seen(_central(kind, members), members, tau, f"runs/{label}")
         return seen[label]
 

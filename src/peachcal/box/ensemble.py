@@ -25,11 +25,14 @@ than the cluster has threads at a time (so the scheduler holds a window of tasks
 all of them); one that fails twice is listed in ``ensemble.json`` under ``failed``
 with its error, never dropped.
 
-Storage. The worker returns its tables; the driver writes each result as it arrives
-(a remote worker needs no shared disk) and keeps nothing of it: the run folder's
-tables into ``DIR/replicates/NNNN/`` and its per-fruit rows, with ``replicate``, as
-one Parquet file ``DIR/deformations.parquet/NNNN.parquet`` of a dataset (one schema:
-the columns with a unit suffix are float64). A replicate is done when its
+Storage. The worker returns its run in memory (a :class:`Replicate`: the box's
+:class:`box.result.BoxResult` without the contact tables and the excitation record,
+which the replicate's folder does not keep); the driver writes each as it arrives (a
+remote worker needs no shared disk) and keeps nothing of it: the run folder's tables
+into ``DIR/replicates/NNNN/`` (box.result.write_run) and its per-fruit rows, with
+``replicate``, as one Parquet file ``DIR/deformations.parquet/NNNN.parquet`` of a
+dataset (one schema: the columns with a unit suffix are float64; the values as the
+replicate's deformations.csv holds them, box.result.as_written). A replicate is done when its
 ``summary.json`` and its Parquet part exist; ``resume`` runs only the others. At the
 end the quantiles are read from the dataset on disk (``pct`` and ``snapshot_s`` to
 find the bands, then one band's ``deformation_mm`` at a time) and ``deformations.csv``
@@ -45,37 +48,35 @@ scene file and its hash, the options), ``deformations.parquet/``, ``deformations
 
 import contextlib
 import hashlib
-import io
 import json
 import math
 import os
-import shutil
-import tempfile
 import time as wallclock
 from collections import Counter, deque
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from peachcal import __version__
-from peachcal.box.run import check_box_step, read_record, recorded_scene, run_box
+from peachcal.box.result import FLOAT_FORMAT, BoxResult, as_written, write_run
+from peachcal.box.run import check_box_step, read_record, recorded_scene, simulate
 from peachcal.box.scene import scene_config
 from peachcal.errors import InputError
 from peachcal.files import default_scene, dump_json, finite_or_null, open_atomic, write_atomic
 from peachcal.params import load_params, validate_params
 from peachcal.units import SUFFIX_TO_SI
 
-__all__ = ["ENSEMBLE_RECORD", "PARTS", "QUANTILES", "VARY", "box_tables", "dask_client",
-           "deformation_parts", "ensemble_quantiles", "ensemble_record", "local_workers",
-           "new_ensemble", "read_ensemble_record", "replicate_done", "replicate_inputs",
-           "replicate_seeds", "replicate_table", "resume_ensemble", "run_ensemble",
-           "run_on_dask", "run_replicate", "store_replicate", "write_deformations_csv"]
+__all__ = ["ENSEMBLE_RECORD", "PARTS", "QUANTILES", "REPLICATE_FILES", "VARY", "Replicate",
+           "dask_client", "deformation_parts", "ensemble_quantiles", "ensemble_record",
+           "local_workers", "new_ensemble", "read_ensemble_record", "replicate_done",
+           "replicate_inputs", "replicate_seeds", "replicate_table", "resume_ensemble",
+           "run_ensemble", "run_on_dask", "run_replicate", "store_replicate",
+           "write_deformations_csv"]
 
 #: what a replicate may draw
 VARY = ("population", "diameters", "uncertainty")
@@ -91,6 +92,19 @@ RECORD_KEYS = ("params_file", "scene_file", "replicates", "vary", "seed", "snaps
                "settle", "dt")
 #: jobs a Dask run keeps submitted at least (and twice the cluster's threads)
 MIN_IN_FLIGHT = 16
+#: the run folder's files a replicate's folder holds (box.result.RUN_FILES)
+REPLICATE_FILES = ("deformations.csv", "fruits.csv", "damage.csv", "summary.json")
+
+
+@dataclass(frozen=True, slots=True)
+class Replicate:
+    """One replicate's run as a worker returns it: its ``index``, the ``seed`` its scene
+    was drawn with (box.run.simulate's seed), and the box's ``result``
+    (box.result.BoxResult) without the contact tables and the excitation record."""
+
+    index: int
+    seed: int
+    result: BoxResult
 
 
 def replicate_seeds(seed, n):
@@ -150,26 +164,13 @@ def replicate_inputs(params, config, vary, sequence):
     return doc, replace(config, **changes), scene_seed
 
 
-def box_tables(params, config, *, seed, dt=None):
-    """One box run in a temporary folder, removed after: (summary, deformations.csv
-    text, fruits.csv text, damage.csv text). A worker returns these; the driver writes
-    what it keeps."""
-    folder = Path(tempfile.mkdtemp(prefix="peachcal-run-"))
-    try:
-        summary = run_box(params, config, folder, seed=seed, dt=dt)
-        return (summary, *((folder / name).read_text()
-                           for name in ("deformations.csv", "fruits.csv", "damage.csv")))
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
-
-
 def run_replicate(params, config, vary, index, sequence, dt=None):
-    """Run replicate ``index``; returns {replicate, seed, summary, deformations, fruits,
-    damage (CSV texts)}. Pure: the same inputs give the same numbers anywhere."""
+    """Run replicate ``index`` in memory: its :class:`Replicate`. Pure: the same inputs
+    give the same numbers anywhere."""
     doc, scene, scene_seed = replicate_inputs(params, config, vary, sequence)
-    summary, deformations, fruits, damage = box_tables(doc, scene, seed=scene_seed, dt=dt)
-    return {"replicate": index, "seed": scene_seed, "summary": summary,
-            "deformations": deformations, "fruits": fruits, "damage": damage}
+    result = simulate(doc, scene, seed=scene_seed, dt=dt, keep_excitation=False)
+    return Replicate(index=index, seed=scene_seed,
+                     result=replace(result, contacts=None, episodes=None))
 
 
 # -- the ensemble folder: one replicate at a time in, bands and one CSV out ----------
@@ -189,32 +190,29 @@ def replicate_done(out_dir, index):
             and _part(out_dir, index).is_file())
 
 
-def replicate_table(result):
-    """The per-fruit rows of one replicate's result as an Arrow table: its
-    deformations.csv with ``replicate`` first, every column with a unit suffix
-    (``snapshot_s``, ``deformation_mm``, ...) float64, so that every part has one
-    schema."""
-    frame = pd.read_csv(io.StringIO(result["deformations"]))
+def replicate_table(replicate):
+    """The per-fruit rows of one :class:`Replicate` as an Arrow table: its
+    deformations.csv's rows as the file holds them (box.result.as_written) with
+    ``replicate`` first, every column with a unit suffix (``snapshot_s``,
+    ``deformation_mm``, ...) float64, so that every part has one schema."""
+    frame = as_written(replicate.result.deformations)
     frame = frame.astype({c: "float64" for c in frame.columns
                           if c.endswith(tuple(SUFFIX_TO_SI))})
-    frame.insert(0, "replicate", np.int64(result["replicate"]))
+    frame.insert(0, "replicate", np.int64(replicate.index))
     return pa.Table.from_pandas(frame, preserve_index=False)
 
 
-def store_replicate(out_dir, result):
-    """Write one replicate's result as it arrives: the run folder's tables into
-    ``replicates/NNNN/`` and its per-fruit rows as ``deformations.parquet/NNNN.parquet``
-    (the summary last but one, the part last: either missing means not done)."""
-    index = result["replicate"]
+def store_replicate(out_dir, replicate):
+    """Write one :class:`Replicate` as it arrives: the run folder's tables
+    (:data:`REPLICATE_FILES`) into ``replicates/NNNN/`` and its per-fruit rows as
+    ``deformations.parquet/NNNN.parquet`` (the summary last but one, the part last:
+    either missing means not done)."""
+    index = replicate.index
     folder = _replicate_dir(out_dir, index)
-    folder.mkdir(parents=True, exist_ok=True)
-    table = replicate_table(result)
-    write_atomic(folder / "deformations.csv", result["deformations"])
-    write_atomic(folder / "fruits.csv", result["fruits"])
-    if "damage" in result:
-        write_atomic(folder / "damage.csv", result["damage"])
-    summary = {**result["summary"], "replicate": index, "scene_seed": result["seed"]}
-    write_atomic(folder / "summary.json", dump_json(summary))
+    table = replicate_table(replicate)
+    result = replicate.result
+    summary = {**result.summary, "replicate": index, "scene_seed": replicate.seed}
+    write_run(replace(result, summary=summary), folder, files=REPLICATE_FILES)
     part = _part(out_dir, index)
     part.parent.mkdir(exist_ok=True)
     with open_atomic(part, "wb") as fh:
@@ -280,7 +278,7 @@ def write_deformations_csv(deformations, path):
             return
         header = True
         for batch in _batches(deformations):
-            batch.to_pandas().to_csv(fh, header=header, index=False, float_format="%.6g")
+            batch.to_pandas().to_csv(fh, header=header, index=False, float_format=FLOAT_FORMAT)
             header = False
 
 
@@ -466,7 +464,7 @@ def _run_jobs(client, jobs, store, name, progress, done, total):
 
 def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("population",),
                  workers=None, scheduler=None, client=None, resume=False, dt=None,
-                 progress=None, render=None, record=None):
+                 progress=None, render=None, record=None, keep=None):
     """Run the replicates not yet done in ``out_dir``; write and return ensemble.json.
 
     ``client``: a dask Client to use as it is (tests pass an in-process one); else one
@@ -475,7 +473,9 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
     doc)``: {file name: bytes} of figures from the per-fruit dataset
     (:func:`deformation_parts`) and ensemble.json (report.files.ensemble_figures gives
     the standard one). ``record``: the ensemble_inputs.json to write
-    (:func:`ensemble_record`), once the inputs are checked.
+    (:func:`ensemble_record`), once the inputs are checked. ``keep(replicate)``: called
+    with each :class:`Replicate` as it arrives, once stored (close-loop takes what the
+    measurement sees from it); none by default, so that the driver keeps nothing.
     """
     params = validate_params(params, "params")
     if replicates < 1:
@@ -501,7 +501,12 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
     if record is not None:
         write_atomic(out_dir / ENSEMBLE_RECORD, dump_json(record))
     jobs = {i: (run_replicate, (params, config, vary, i, sequences[i], dt)) for i in todo}
-    failed = run_on_dask(jobs, lambda i, result: store_replicate(out_dir, result),
+    def store(_, replicate):
+        store_replicate(out_dir, replicate)
+        if keep is not None:
+            keep(replicate)
+
+    failed = run_on_dask(jobs, store,
                          client=client, workers=workers, scheduler=scheduler,
                          name=f"replicate-{seed}", progress=progress, done=len(done),
                          total=replicates)

@@ -6,22 +6,29 @@ decays no slower than the fruit's slowest retardation time τ:
     remaining = permanent + (deformation - permanent) · exp(-t_after / τ),
 
 so a Kelvin–Voigt contact (τ ≈ 35 s) shows nothing 24 h later.
-"""
 
-from pathlib import Path
+A run is a box.result.BoxResult in memory (its tables as the run folder holds them,
+box.result.as_written) or a run folder (its files, for validate and a run a user
+names).
+"""
 
 import numpy as np
 import pandas as pd
 
+from peachcal.box.result import BoxResult, as_written, read_deformations, read_fruits
 from peachcal.params import as_params
 
-__all__ = ["observable", "retardation_times"]
+__all__ = ["observable", "observed_replicates", "retardation_times"]
 
 
-def retardation_times(run_dir, params):
-    """Slowest retardation time [s] per fruit id of a run (fruits.csv; a second KV
-    element from params counts as well)."""
-    fruits = pd.read_csv(Path(run_dir) / "fruits.csv")
+def _fruits(run):
+    return as_written(run.fruits) if isinstance(run, BoxResult) else read_fruits(run)
+
+
+def retardation_times(run, params):
+    """Slowest retardation time [s] per fruit id of a run (a BoxResult or a run folder:
+    its fruit table, fruits.csv; a second KV element from params counts as well)."""
+    fruits = _fruits(run)
     # run folders before 0.1's units in the names wrote kn and cn
     kn = fruits["kn_N_m" if "kn_N_m" in fruits else "kn"].to_numpy(float)
     cn = fruits["cn_N_s_m" if "cn_N_s_m" in fruits else "cn"].to_numpy(float)
@@ -32,18 +39,33 @@ def retardation_times(run_dir, params):
     return dict(zip(range(1, len(tau) + 1), tau, strict=True))
 
 
-def observable(run_dir, params, measured_after_s):
-    """deformations.csv of a run with ``deformation_mm`` replaced by what the measurement
-    sees ``measured_after_s`` after the test (module docstring); the deformation
-    under load is kept as ``under_load_mm``."""
-    frame = pd.read_csv(Path(run_dir) / "deformations.csv")
+def observable(run, params, measured_after_s):
+    """deformations.csv of a run (a BoxResult or a run folder) with ``deformation_mm``
+    replaced by what the measurement sees ``measured_after_s`` [s] after the test
+    (module docstring); the deformation under load is kept as ``under_load_mm``."""
+    frame = (as_written(run.deformations) if isinstance(run, BoxResult)
+             else read_deformations(run))
     frame["under_load_mm"] = frame.deformation_mm
     if measured_after_s:
-        tau = frame.fruit_id.map(retardation_times(run_dir, params))
+        tau = frame.fruit_id.map(retardation_times(run, params))
         recoverable = (frame.deformation_mm - frame.permanent_mm).clip(lower=0.0)
         frame["deformation_mm"] = (frame.permanent_mm
                                    + recoverable * np.exp(-measured_after_s / tau))
     return frame
 
 
-# --------------------------------------------------------------------------- residual
+def observed_replicates(runs, params, measured_after_s):
+    """(every replicate's deformations as the measurement sees them, with ``replicate``
+    first, in replicate order; the slowest retardation time [s] over the replicates, or
+    None when ``measured_after_s`` is 0) of an ensemble's ``runs``: (replicate index,
+    run) pairs, each run a BoxResult or a replicate's folder. None for no runs."""
+    frames, taus = [], []
+    for index, run in sorted(runs, key=lambda pair: pair[0]):
+        frame = observable(run, params, measured_after_s)
+        frame.insert(0, "replicate", int(index))
+        frames.append(frame)
+        if measured_after_s:
+            taus.append(float(np.max(list(retardation_times(run, params).values()))))
+    if not frames:
+        return None, None
+    return pd.concat(frames, ignore_index=True), (max(taus) if taus else None)

@@ -5,14 +5,18 @@ diameters, the excitation and the run; params.yaml gives the calibrated contact
 inputs (``dem``) and the fruit density. The run settles the fruits under gravity,
 then vibrates the box and takes snapshots of the deformation at three contact points
 per column: PCT1 (lower fruit on the box bottom), PCT2 (upper side of the lower
-fruit) and PCT3 (lower side of the upper fruit). It checkpoints, resumes, and writes
-a run folder (docs/formats.md): deformations.csv, fruits.csv, summary.json,
-checkpoint.npz, and the figures a ``render`` hook gives it.
+fruit) and PCT3 (lower side of the upper fruit). It checkpoints and resumes.
+
+:func:`simulate` returns the run as a :class:`box.result.BoxResult` in memory (with a
+folder, it checkpoints there as it goes); :func:`box.result.write_run` writes it into a
+run folder (docs/formats.md): deformations.csv, fruits.csv, summary.json, the damage
+tables, the excitation's record, the figures a ``render`` hook gives it and, when
+asked, the VTK series. :func:`run_box` does both. run.json (the inputs, what a resume
+reads) and checkpoint.npz are the run's own: written as it starts and as it goes.
 """
 
 import hashlib
 import json
-import os
 import time as wallclock
 from pathlib import Path
 
@@ -22,18 +26,21 @@ import pandas as pd
 from peachcal import __version__
 from peachcal.box.build import build_box, excitation_stream
 from peachcal.box.damage import compliance_share, damage_tables
+from peachcal.box.frames import body_frame, stack_height
+from peachcal.box.result import BodyFrame, BoxResult, ExcitationRecord, write_run
 from peachcal.box.scene import BruiseModel, load_scene, scene_config
 from peachcal.dem.run import Simulation
 from peachcal.dem.scene import PackedScene
 from peachcal.errors import InputError
-from peachcal.files import default_scene, dump_json, finite_or_null, write_atomic
+from peachcal.files import default_scene, dump_json, finite_or_null, open_atomic, write_atomic
 from peachcal.params import as_params, load_params, validate_params
 from peachcal.transport.profiles import sine_grms_g
 from peachcal.transport.synthesis import AXES, survey
 from peachcal.units import G0
 
 __all__ = ["RUN_RECORD", "box_step", "check_box_step", "check_stream_step", "deformations",
-           "fingerprint", "new_run", "read_run_record", "run_box", "run_record"]
+           "fingerprint", "new_run", "read_json_record", "read_run_json", "read_run_record",
+           "run_box", "run_record", "simulate"]
 
 
 def _share(k_self, k_other):
@@ -75,36 +82,26 @@ def deformations(packed, table, config, snapshot):
     return rows
 
 
-def _excitation_summary(config, seed, run_dir):
-    """summary.json's ``excitation``; for a psd excitation also the record of the
-    accelerations the table had (excitation.parquet: time_s and accel_<axis>_m_s2 at the
-    sample rate) and their Welch PSD against the profile (excitation_psd.csv), read back
-    from the stream that drove the run (transport.synthesis.survey)."""
+def _excitation(config, seed, keep):
+    """summary.json's ``excitation`` and, for a psd excitation, the record of the
+    accelerations the table had (time_s and accel_<axis>_m_s2 at the sample rate, the
+    blocks of excitation.parquet) and their Welch PSD against the profile
+    (excitation_psd.csv), read back from the stream that drove the run
+    (transport.synthesis.survey): (block, :class:`box.result.ExcitationRecord` or None;
+    None also when not ``keep``)."""
     if config.excitation == "sine":
         return {"kind": "sine", "frequency_Hz": config.frequency, "amplitude_m": config.amplitude,
-                "grms_g": sine_grms_g(config.amplitude, config.frequency)}
+                "grms_g": sine_grms_g(config.amplitude, config.frequency)}, None
     if config.excitation != "psd":
-        return {"kind": config.excitation}
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
+        return {"kind": config.excitation}, None
     stream = excitation_stream(config, seed)
     moving = [a for a in range(3) if stream.scales[a] > 0]
-    schema = pa.schema([("time_s", pa.float64())]
-                       + [(f"accel_{AXES[a]}_m_s2", pa.float32()) for a in moving])
-    tmp = run_dir / ".excitation.parquet.tmp"
-    try:
-        with pq.ParquetWriter(tmp, schema, compression="zstd", use_dictionary=False,
-                              use_byte_stream_split=True) as writer:
-            def write(start, accel):
-                columns = [pa.array((start + np.arange(len(accel))) / stream.fs)]
-                columns += [pa.array(accel[:, a].astype(np.float32)) for a in moving]
-                writer.write_table(pa.Table.from_arrays(columns, schema=schema))
+    blocks = []
 
-            check = survey(stream, config.duration, writer=write)
-        os.replace(tmp, run_dir / "excitation.parquet")
-    finally:
-        tmp.unlink(missing_ok=True)
+    def write(start, accel):
+        blocks.append((int(start), np.ascontiguousarray(accel[:, moving].T, dtype=np.float32)))
+
+    check = survey(stream, config.duration, writer=write if keep else None)
     block = {"kind": "psd", **stream.describe(),
              "target_grms_g": float(np.sqrt(stream.profile.variance()) / G0),
              "published_grms_g": stream.profile.published_grms_g,
@@ -114,6 +111,7 @@ def _excitation_summary(config, seed, run_dir):
              "axes": {axis: {k: v for k, v in values.items() if k != "psd_g2_Hz"}
                       for axis, values in check["axes"].items()},
              "files": ["excitation.parquet"]}
+    psd = None
     if "frequency_Hz" in check:
         table = {"frequency_Hz": check["frequency_Hz"], "target_g2_Hz": check["target_g2_Hz"]}
         for axis, values in check["axes"].items():
@@ -121,10 +119,11 @@ def _excitation_summary(config, seed, run_dir):
             table[f"target_{axis}_psd_g2_Hz"] = check["target_g2_Hz"] * scale
             table[f"{axis}_psd_g2_Hz"] = values["psd_g2_Hz"]
         del table["target_g2_Hz"]
-        write_atomic(run_dir / "excitation_psd.csv",
-                     pd.DataFrame(table).to_csv(index=False, float_format="%.6g"))
+        psd = pd.DataFrame(table)
         block["files"].append("excitation_psd.csv")
-    return block
+    record = None if not keep else ExcitationRecord(
+        fs=stream.fs, axes=tuple(AXES[a] for a in moving), blocks=tuple(blocks), psd=psd)
+    return block, record
 
 
 def _damage_summary(damage, episodes, model):
@@ -209,13 +208,6 @@ def _pressure(x):
                           "modulus and the specimen's geometry (docs/damage.md)")
 
 
-def _write_parquet(path, frame):
-    """A frame to Parquet, replaced atomically."""
-    tmp = path.parent / f".{path.name}.tmp"
-    frame.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
-
-
 def _energy_summary(ledger):
     """summary.json's ``energy``: the vibration's ledger (docs/dem.md, "Energy ledger")."""
     return {key: float(ledger[key]) for key in ("work_in_J", "dissipated_J", "scheme_J",
@@ -233,10 +225,6 @@ def _summary_stats(frame):
     return stats
 
 
-def _write_json(path, doc):
-    write_atomic(path, dump_json(doc))
-
-
 def fingerprint(params, config, seed, dt):
     """sha256 of everything a run's result depends on: the params, the scene as read,
     the seed and the step (a checkpoint or a run folder of other inputs differs)."""
@@ -245,15 +233,18 @@ def fingerprint(params, config, seed, dt):
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _save_checkpoint(run_dir, phase, sim, rows, wall_time, key, settle_wall=None):
-    """State arrays, phase and the snapshots so far, in one file replaced atomically."""
+def _save_checkpoint(run_dir, phase, sim, rows, wall_time, key, settle_wall=None,
+                     frames=None):
+    """State arrays, phase and the snapshots so far (with ``frames``, the bodies' frames
+    too), in one file replaced atomically."""
     meta = {"phase": phase, "time_s": sim.time, "dt": sim.dt, "rows": rows,
             "steps": sim.steps, "wall_time_s": wall_time, "fingerprint": key,
             "settle_wall_time_s": settle_wall}
-    tmp = run_dir / ".checkpoint.tmp.npz"
-    np.savez(tmp, meta=np.array(json.dumps(meta)), episodes_ended=sim.episodes(),
-             **sim.packed.state_arrays())
-    os.replace(tmp, run_dir / "checkpoint.npz")
+    if frames is not None:
+        meta["frames"] = [frame.to_dict() for frame in frames]
+    with open_atomic(run_dir / "checkpoint.npz", "wb") as fh:
+        np.savez(fh, meta=np.array(json.dumps(meta)), episodes_ended=sim.episodes(),
+                 **sim.packed.state_arrays())
 
 
 def _load_checkpoint(run_dir, key):
@@ -307,6 +298,23 @@ def new_run(params_file, scene_file=None, *, snapshots=None, settle=None, seed=0
     return params, config, run_record(params, scene_file, config, seed=seed, dt=dt)
 
 
+def read_json_record(path):
+    """The JSON document of the record file ``path`` (run.json, ensemble_inputs.json) as
+    written: the one place that reads one. ValueError when it is not UTF-8 JSON text
+    (json.JSONDecodeError, with its ``msg`` and ``lineno``, or UnicodeDecodeError);
+    OSError when it cannot be read."""
+    return json.loads(Path(path).read_text(encoding="utf-8"))
+
+
+def read_run_json(run_dir):
+    """(path, record) of the run.json in ``run_dir``: the record as written (None when
+    the folder has none), read by :func:`read_json_record`. For a reader that needs no
+    more of it than its params (validate); a resume checks it whole
+    (:func:`read_run_record`)."""
+    path = Path(run_dir) / RUN_RECORD
+    return path, (read_json_record(path) if path.is_file() else None)
+
+
 def read_record(folder, name, keys, *, kind, folder_label, owner):
     """The JSON record ``name`` in ``folder`` (what a resume reads), checked: a missing
     folder, a file instead, a missing, corrupt or foreign record (not an object, or
@@ -322,7 +330,7 @@ def read_record(folder, name, keys, *, kind, folder_label, owner):
     if not path.is_file():
         raise InputError(f"no {name}: not {folder_label}", file=folder)
     try:
-        record = json.loads(path.read_text(encoding="utf-8"))
+        record = read_json_record(path)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"corrupt {name} ({getattr(exc, 'msg', exc)}): the {kind} cannot be "
                          "resumed; start a new one", file=path,
@@ -363,18 +371,48 @@ def read_run_record(run_dir):
     return params, config, record["seed"], record["dt"]
 
 
-def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=None,
-            render=None, record=None):
-    """Settle, vibrate, snapshot; write the run folder. Returns summary.json's content.
+def simulate(params, config, *, seed=0, dt=None, folder=None, resume=False, record=None,
+             progress=None, frames=False, keep_excitation=True):
+    """Settle, vibrate, snapshot: the box run, in memory.
 
-    ``resume``: continue from run_dir/checkpoint.npz (same inputs, same result).
-    ``progress(sim_time, total_time)`` is called as the run advances.
-    ``render(frame, config)``: {file name: bytes} of figures to write into the run
-    folder (report.files.box_run_figures gives the standard ones); none by default.
-    ``record``: the run.json to write (:func:`run_record`). The scenes are built and
-    checked before the folder is made, so bad inputs leave nothing behind.
+    The scenes are built and checked before ``folder`` is made, so bad inputs leave
+    nothing behind.
+
+    Parameters
+    ----------
+    params : dict or Params
+        The params document (its ``dem`` section and the fruit density).
+    config : BoxConfig
+        The scene (box.scene), with its snapshots [s] and settling time [s].
+    seed : int
+        Seeds sampled diameters, per-fruit materials and a psd excitation whose scene
+        has no seed.
+    dt : float, optional
+        The step [s] (default: the scene's run.dt_s, else automatic).
+    folder : path, optional
+        The run folder the checkpoints go into as the run goes (checkpoint.npz); None:
+        none (an ensemble's replicate, a sensitivity sample).
+    resume : bool
+        Continue from ``folder``/checkpoint.npz (same inputs, same result).
+    record : dict, optional
+        The run.json to write into ``folder`` once the inputs are checked
+        (:func:`run_record`).
+    progress : callable, optional
+        ``progress(sim_time, total_time)`` [s], called as the run advances.
+    frames : bool
+        Keep the bodies at the settled start and at every snapshot
+        (:class:`box.result.BodyFrame`, the VTK series); the checkpoints carry them, so
+        that a resume keeps them (a run checkpointed with them keeps them anyway).
+    keep_excitation : bool
+        Keep a psd run's acceleration record (excitation.parquet, 4 bytes per sample and
+        shaking axis); summary.json's check of it is made either way.
+
+    Returns
+    -------
+    BoxResult
+        The tables, summary.json's document and, when kept, the excitation's record and
+        the frames.
     """
-    run_dir = Path(run_dir)
     start = wallclock.perf_counter()
     total = config.settle + config.duration
     dt = box_step(config, dt)
@@ -386,20 +424,37 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
     key = fingerprint(params, config, seed, dt)
     rows, phase, wall_before = [], "settle", 0.0
     checkpoint = settle_wall = None
+    kept = [] if frames else None
     if resume:
-        checkpoint, saved = _load_checkpoint(run_dir, key)
+        if folder is None:
+            raise ValueError("`resume` needs the `folder` of the checkpoint")
+        checkpoint, saved = _load_checkpoint(Path(folder), key)
         phase, rows, wall_before = checkpoint["phase"], checkpoint["rows"], \
             checkpoint["wall_time_s"]
         settle_wall = checkpoint.get("settle_wall_time_s")
-    if run_dir.exists() and not run_dir.is_dir():
-        raise InputError("names a file, expected a run folder", file=run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    if record is not None:
-        _write_json(run_dir / RUN_RECORD, record)
+        if "frames" in checkpoint:
+            kept = [BodyFrame.from_dict(frame) for frame in checkpoint["frames"]]
+        elif frames:
+            raise InputError("this run was started without `frames`: the bodies at its "
+                             "snapshots before the interruption were not kept; resume it "
+                             "without `frames`, or start a new run",
+                             file=Path(folder) / "checkpoint.npz", argument="frames")
+    if folder is not None:
+        folder = Path(folder)
+        if folder.exists() and not folder.is_dir():
+            raise InputError("names a file, expected a run folder", file=folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        if record is not None:
+            write_atomic(folder / RUN_RECORD, dump_json(record))
+
+    def save(sim, wall, settle_wall=None):
+        if folder is not None:
+            _save_checkpoint(folder, phase, sim, rows, wall, key, settle_wall, kept)
 
     def report(offset):
         return None if progress is None else (lambda t: progress(offset + t, total))
 
+    height = stack_height(settle_scene)
     if phase == "settle":
         if checkpoint is not None:
             settle.packed.restore(saved)
@@ -409,8 +464,7 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
             if t <= settle.time + 1e-9:
                 continue
             settle.run_until(t, progress=report(0.0))
-            _save_checkpoint(run_dir, "settle", settle, rows, wall_before + settle.wall_time,
-                             key)
+            save(settle, wall_before + settle.wall_time)
         # hand the settled state to the vibrating scene; its clock starts at 0
         state = settle.packed.state_arrays()
         state["time"] = np.array([0.0, state["time"][1]])
@@ -420,7 +474,10 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
         wall_before += settle.wall_time
         settle_wall = wall_before
         phase = "vibrate"
-        _save_checkpoint(run_dir, phase, vib, rows, wall_before, key, settle_wall)
+        if kept is not None:
+            kept.append(body_frame(vib, table, config, params, 0.0,
+                                   deformations(vib.packed, table, config, 0.0), height))
+        save(vib, wall_before, settle_wall)
     else:
         vib.packed.restore(saved)
         if "episodes_ended" in saved:
@@ -433,15 +490,18 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
             continue
         vib.run_until(t, progress=report(config.settle))
         if any(abs(t - s) < 1e-9 for s in snapshots):
-            rows += deformations(vib.packed, table, config, t)
-        _save_checkpoint(run_dir, phase, vib, rows, wall_before + vib.wall_time, key,
-                         settle_wall)
+            now = deformations(vib.packed, table, config, t)
+            rows += now
+            if kept is not None:
+                kept.append(body_frame(vib, table, config, params, t, now, height))
+        save(vib, wall_before + vib.wall_time, settle_wall)
     frame = pd.DataFrame(rows, columns=["snapshot_s", "fruit_id", "layer", "row", "col", "pct",
                                         "deformation_mm", "permanent_mm"])
     model = BruiseModel(**config.bruise_model) if config.bruise_model is not None else None
     episodes, contacts, damage = damage_tables(vib.packed, vib.episodes(open_too=True), table,
                                                config, as_params(params), model)
     steps = vib.steps  # the step counter travels with the state: settling included
+    excitation, excitation_record = _excitation(config, seed, keep_excitation)
     summary = {
         "scene": config.name,
         "peachcal_version": __version__,
@@ -454,7 +514,7 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
         "wall_time_s": wall_before + vib.wall_time,
         "settle_wall_time_s": settle_wall,
         "run_wall_time_s": wallclock.perf_counter() - start,
-        "excitation": _excitation_summary(config, seed, run_dir),
+        "excitation": excitation,
         "energy": _energy_summary(vib.ledger()),
         "fruit": {"diameters": config.diameters, "material": config.material,
                   "n": len(table.layer)},
@@ -466,16 +526,27 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
         "damage": _damage_summary(damage, episodes, model),
         "assumptions": config.assumptions,
     }
-    write_atomic(run_dir / "deformations.csv", frame.to_csv(index=False, float_format="%.6g"))
-    write_atomic(run_dir / "fruits.csv", table.frame().to_csv(index=False, float_format="%.6g"))
-    write_atomic(run_dir / "damage.csv", damage.to_csv(index=False, float_format="%.6g"))
-    write_atomic(run_dir / "contacts.csv", contacts.to_csv(index=False, float_format="%.6g"))
-    _write_parquet(run_dir / "contact_episodes.parquet", episodes)
-    _write_json(run_dir / "summary.json", summary)
-    if render is not None and len(frame):
-        for name, data in render(frame, config, damage=damage).items():
-            write_atomic(run_dir / name, data)
-    return summary
+    return BoxResult(config=config, deformations=frame, fruits=table.frame(), damage=damage,
+                     summary=summary, contacts=contacts, episodes=episodes,
+                     excitation=excitation_record,
+                     frames=() if kept is None else tuple(kept))
+
+
+def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=None,
+            render=None, record=None, vtk=False):
+    """Settle, vibrate, snapshot; write the run folder. Returns summary.json's content.
+
+    :func:`simulate` with its checkpoints in ``run_dir`` (``resume``, ``progress``,
+    ``record`` as there), then :func:`box.result.write_run`: ``render(frame, config,
+    damage=damage)`` gives {file name: bytes} of figures to write into the run folder
+    (report.files.box_run_figures gives the standard ones; none by default); ``vtk``
+    writes the VTK series too (box.vtk). The scenes are built and checked before the
+    folder is made, so bad inputs leave nothing behind.
+    """
+    result = simulate(params, config, seed=seed, dt=dt, folder=run_dir, resume=resume,
+                      record=record, progress=progress, frames=vtk)
+    write_run(result, run_dir, render=render, vtk=vtk)
+    return result.summary
 
 
 def _has_flow(params):

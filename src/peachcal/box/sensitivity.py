@@ -34,8 +34,9 @@ import numpy as np
 
 from peachcal import __version__
 from peachcal.box.build import PCTS
-from peachcal.box.ensemble import box_tables, run_on_dask
-from peachcal.box.run import check_box_step
+from peachcal.box.ensemble import run_on_dask
+from peachcal.box.result import as_written
+from peachcal.box.run import check_box_step, simulate
 from peachcal.box.scene import psd_profile
 from peachcal.errors import InputError
 from peachcal.files import REASON_SUFFIX, dump_json, finite_or_null, write_atomic
@@ -127,14 +128,11 @@ def _with_inputs(params, config, values):
 
 def run_sample(params, config, values, dt=None):
     """One box run at the input ``values``: {PCT: mean deformation [mm] at the last
-    snapshot}."""
-    import io
-
-    import pandas as pd
-
+    snapshot}, of the deformations as the run folder would hold them
+    (box.result.as_written)."""
     doc, scene = _with_inputs(params, config, values)
-    _, deformations, _, _ = box_tables(doc, scene, seed=0, dt=dt)
-    frame = pd.read_csv(io.StringIO(deformations))
+    result = simulate(doc, scene, seed=0, dt=dt, keep_excitation=False)
+    frame = as_written(result.deformations)
     last = frame[frame.snapshot_s == frame.snapshot_s.max()]
     return {pct: float(last[last.pct == pct].deformation_mm.mean()) for pct in PCTS}
 

@@ -2,7 +2,6 @@
 measurement would see it, written per fruit in replicate with gauge noise. Nothing in
 the file names the effect the truth carries; it is in the numbers only."""
 
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +10,9 @@ import pandas as pd
 from peachcal.box.flow import with_flow
 from peachcal.box.measured import with_position
 from peachcal.box.observable import observable
-from peachcal.box.run import run_box
+from peachcal.box.result import write_run
+from peachcal.box.run import simulate
+from peachcal.files import write_atomic
 
 __all__ = ["box_measurements", "noisy_box_measurements", "write_box_csv"]
 
@@ -27,14 +28,12 @@ def box_measurements(params, config, *, c_flow=None, measured_after_s=86400.0, n
     ``seed`` seeds the scene (sampled diameters, per-fruit materials), ``noise_seed``
     (default: seed) the noise. Returns (DataFrame in the per-fruit format of
     box.measured.read_measured, the truth's run folder or None when ``run_dir`` is not
-    given: the run then lives in a temporary folder, removed). The effect is in the
-    numbers only."""
+    given: the run then stays in memory). The effect is in the numbers only."""
     truth = with_flow(params, c_flow, "synthetic truth") if c_flow else params
-    with tempfile.TemporaryDirectory(prefix="peachcal-box-truth-") as tmp:
-        folder = Path(run_dir or tmp)
-        run_box(truth, config, folder, seed=seed)
-        seen = observable(folder, truth, measured_after_s)
-    seen = with_position(seen)
+    result = simulate(truth, config, seed=seed, folder=run_dir)
+    if run_dir:
+        write_run(result, run_dir)
+    seen = with_position(observable(result, truth, measured_after_s))
     return noisy_box_measurements(seen, noise=noise, replicates=replicates, offset=offset,
                                   seed=seed if noise_seed is None else noise_seed), \
         (Path(run_dir) if run_dir else None)
@@ -64,5 +63,5 @@ def write_box_csv(path, frame, *, measured_after_s=86400.0, metadata=None):
     for row in frame.itertuples(index=False):
         lines.append(f"{row.duration_s:g},{row.pct},{int(row.layer)},{int(row.position)},"
                      f"{int(row.replicate)},{round(row.deformation_mm, 4) + 0.0:.4f}")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_atomic(path, "\n".join(lines) + "\n")
     return path

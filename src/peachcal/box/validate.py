@@ -32,10 +32,11 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from peachcal.box.measured import read_measured, with_position
-from peachcal.box.observable import observable, retardation_times
+from peachcal.box.observable import observable, observed_replicates, retardation_times
+from peachcal.box.result import read_deformations
+from peachcal.box.run import read_run_json
 from peachcal.errors import InputError
 from peachcal.files import finite_or_null
 from peachcal.paper import TOLERANCE_MM
@@ -49,24 +50,21 @@ BAND_ALPHA = 0.1
 
 
 def read_run(run_dir):
-    run_dir = Path(run_dir)
-    path = run_dir / "deformations.csv"
-    if not path.exists():
-        raise InputError("no deformations.csv: not a simulate-box run folder", file=run_dir)
-    return pd.read_csv(path)
+    """deformations.csv of a run folder (box.result.read_deformations)."""
+    return read_deformations(run_dir)
 
 
 def run_params(run_dir):
-    """The params a run was made with, from its run.json (written by simulate-box); {}
-    when the folder has none (box.run.run_box called without a record): the
-    retardation times then come from fruits.csv alone."""
-    path = Path(run_dir) / "run.json"
-    if not path.is_file():
-        return {}
+    """The params a run was made with, from its run.json (written by simulate-box,
+    read by box.run.read_run_json); {} when the folder has none (box.run.run_box called
+    without a record): the retardation times then come from fruits.csv alone."""
     try:
-        record = json.loads(path.read_text())
+        _, record = read_run_json(run_dir)
     except (OSError, ValueError) as err:
-        raise InputError(f"unreadable run.json: {err}", file=path) from None
+        raise InputError(f"unreadable run.json: {err}", file=Path(run_dir) / "run.json") \
+            from None
+    if record is None:
+        return {}
     params = record.get("params") if isinstance(record, dict) else None
     return params if isinstance(params, dict) else {}
 
@@ -91,20 +89,14 @@ def observed_ensemble(run_dir, after_s, params=None):
     """(every replicate's deformations as the measurement sees them, with ``replicate``;
     the slowest retardation time [s] over the replicates, or None when ``after_s`` is 0).
     ``params``: those the ensemble was run with (default: its ensemble_inputs.json)."""
-    frames, taus = [], []
     if params is None:
         params = _ensemble_params(run_dir) if after_s else {}
-    for folder in sorted((Path(run_dir) / "replicates").glob("[0-9]*")):
-        if not (folder / "summary.json").is_file():
-            continue
-        frame = observable(folder, params, after_s)
-        frame.insert(0, "replicate", int(folder.name))
-        frames.append(frame)
-        if after_s:
-            taus.append(float(np.max(list(retardation_times(folder, params).values()))))
-    if not frames:
+    folders = sorted((Path(run_dir) / "replicates").glob("[0-9]*"))
+    members, tau = observed_replicates([(int(f.name), f) for f in folders
+                                        if (f / "summary.json").is_file()], params, after_s)
+    if members is None:
         raise InputError("an ensemble folder without a completed replicate", file=run_dir)
-    return pd.concat(frames, ignore_index=True), (max(taus) if taus else None)
+    return members, tau
 
 
 def _observed(run_dir, after_s):
