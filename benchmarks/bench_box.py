@@ -9,11 +9,14 @@ faster run's wall time in the DEM kernel and of the whole call, files included (
 step [us], and the CPU time of the call (the wall time of a shared machine includes
 what it gave to others); then the cost of a step over a window with
 one material and with per-fruit materials drawn from the creep population (target:
-no dearer).
+no dearer), and the kernel's cost of a step before its split into phases (the engine of
+commit BEFORE_SPLIT, read from the repository's history) beside today's, with whether
+the two end bit for bit in the same place. The whole `peachcal simulate-box` command
+(a new process: start-up, imports, the run, its files and figures) is timed once.
 Against YADE 2023.02a, same scene from the same settled state, measured in this run
 on one thread: its throughput at the paper's dt (8e-6 s, the fastest of 3 runs), at a
-stable dt (2e-6 s) and at a converged one (1e-6 s), the ratios (target >= 600x
-against the paper's dt, and the cost of a step that target needs), and the per-fruit
+stable dt (2e-6 s) and at a converged one (1e-6 s), the ratios (target: the whole
+command >= 1000x YADE at the paper's dt; and the cost of a step that needs), and the per-fruit
 overlap agreement with YADE over a common window (default 10 s; target within 2 %).
 The window's cost of a step is the fastest of 5 runs of it. Also the energy
 ledger (docs/dem.md, "Energy ledger") over the common window: peachcal's own run of
@@ -23,6 +26,11 @@ Printed, never asserted.
 """
 
 import argparse
+import importlib.util
+import json
+import math
+import subprocess
+import sys
 import tempfile
 import time
 import warnings
@@ -30,11 +38,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from peachcal import paper
 from peachcal.box.build import build_box, settled_box
 from peachcal.box.run import run_box
 from peachcal.box.scene import load_scene
+from peachcal.dem import kernels
 from peachcal.dem.run import Simulation
 from peachcal.dem.yade import run_yade, yade_executable
 from peachcal.demo import LabPipeline
@@ -42,7 +52,7 @@ from peachcal.errors import InputError
 from peachcal.files import shipped_data_dir
 
 PAPER_DT = paper.DT_YADE  # the paper ran YADE at this step [s]
-TARGET_RATIO = 600  # the target against YADE at the paper's dt
+TARGET_RATIO = 1000  # the target against YADE at the paper's dt, for the whole command
 REPEATS_RUN = 2  # whole runs, for the wall time
 REPEATS = 5  # runs of the common window, for its cost of a step
 REPEATS_YADE = 3  # YADE runs at the paper's dt, for its speed
@@ -67,6 +77,78 @@ def step_cost(scene, window):
     return best, sim
 
 
+#: the last commit whose step was one function (dem/kernels.py's advance, before its
+#: phases and the slots made as pairs come near)
+BEFORE_SPLIT = "42f1d6a"
+
+
+def engine_before_split():
+    """The kernels module of BEFORE_SPLIT, read from the repository's history, or None
+    outside a git clone."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        source = subprocess.run(
+            ["git", "-C", str(root), "show", f"{BEFORE_SPLIT}:src/peachcal/dem/kernels.py"],
+            capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    path = Path(tempfile.mkdtemp()) / "kernels_before_split.py"
+    path.write_text(source)
+    spec = importlib.util.spec_from_file_location("kernels_before_split", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def dense_inputs(old, packed):
+    """The old engine's inputs for the state of ``packed``: one slot per pair of spheres
+    and per sphere and wall, in the order of the keys."""
+    n, n_w = len(packed.radius), len(packed.w_kind)
+    pairs = [(i, j, 0) for i in range(n) for j in range(i + 1, n)]
+    pairs += [(i, j, 1) for i in range(n) for j in range(n_w)]
+    a, b, wall = (np.array(column, np.int64) for column in zip(*pairs, strict=True))
+    field = lambda name: packed.by_key(name).copy()  # noqa: E731
+    bodies, walls, laws = (type(group)(*(np.array(x) for x in group))
+                           for group in packed.kernel_inputs[:3])
+    return (old.Bodies(*bodies), old.Walls(*walls), old.Laws(*laws),
+            old.Slots(a, b, wall, field("state"), field("shear"), field("delta2"),
+                      field("dflow"), field("fprev")),
+            old.Clock(packed.time.copy(), packed.gravity.copy(), packed.u_prev.copy(),
+                      packed.energy.copy(), packed.counters.copy()),
+            old.Damage(field("dissipated"), field("apart"), field("episode"),
+                       np.zeros((len(pairs) + 4096, 7)), np.zeros(1, np.int64)))
+
+
+def split_costs(scene, window):
+    """The kernel's cost of a step before the split (BEFORE_SPLIT) and now, over the same
+    window from the same state, calls of 2000 steps, the fastest of REPEATS runs each,
+    the two interleaved; and whether they end in the same positions, bit for bit."""
+    old = engine_before_split()
+    if old is None:
+        return None
+    best = {"before": math.inf, "now": math.inf}
+    ends = {}
+    for _ in range(REPEATS):
+        for engine in best:
+            sim = Simulation(scene)
+            steps = math.floor(window / sim.dt)
+            inputs = dense_inputs(old, sim.packed) if engine == "before" else None
+            start = time.perf_counter()
+            done = 0
+            while done < steps:
+                k = min(2000, steps - done)
+                if engine == "before":
+                    old.advance(k, sim.dt, *inputs)
+                    inputs[5].n_events[0] = 0  # the episodes are not wanted here
+                else:
+                    kernels.advance(k, sim.dt, *sim.packed.kernel_inputs)
+                    sim.packed.n_events[0] = 0
+                done += k
+            best[engine] = min(best[engine], (time.perf_counter() - start) / steps)
+            ends[engine] = inputs[0].pos.copy() if engine == "before" else sim.packed.pos.copy()
+    return best["before"], best["now"], np.array_equal(ends["before"], ends["now"])
+
+
 def per_fruit_cost(config, params, positions, window, one_material):
     """The cost of a step with per-fruit materials (drawn from the creep population)
     beside its cost with one material, over the same window from the same positions."""
@@ -80,6 +162,18 @@ def per_fruit_cost(config, params, positions, window, one_material):
     print(f"per-fruit materials: {1e6 * per_fruit:.2f} us/step against {1e6 * one_material:.2f} "
           f"us/step with one material over the same {window:g} s, fastest of {REPEATS} "
           f"({per_fruit / one_material:.2f}x; target <= 1)")
+
+
+def command_wall_time(params, folder):
+    """Wall seconds of the whole ``peachcal simulate-box`` command on the paper's scene (a
+    new process: start-up, imports, the kernels' cache, the run, its files and figures)."""
+    params_file = Path(folder) / "params.yaml"
+    params_file.write_text(yaml.safe_dump(json.loads(json.dumps(params, default=float))))
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "peachcal.cli", "simulate-box", str(params_file),
+                    "--out", str(Path(folder) / "command_run"), "--quiet"], check=True,
+                   capture_output=True)
+    return time.perf_counter() - start
 
 
 def main():
@@ -100,6 +194,7 @@ def main():
             summary = run_box(params, config, Path(tmp) / f"run{k}")
             box_runs.append((summary["wall_time_s"], time.thread_time() - cpu_start, k, summary))
         _, cpu, fastest, summary = min(box_runs, key=lambda run: run[0])
+        command = command_wall_time(params, tmp) if not args.quick else None
         wall_times = ", ".join(f"{run[0]:.1f}" for run in box_runs)
         # the energy ledger of the whole vibration: it restarts at the hand-over from
         # settling, and the last checkpoint holds the final state
@@ -140,6 +235,15 @@ def main():
           f"{ledger['scheme_J']:.4g} J, change {ledger['change_J']:.4g} J, balance "
           f"{ledger['balance_rel']:.2e} of the work")
     per_fruit_cost(config, params, scene.positions, window, one_material)
+    split = split_costs(scene, window)
+    if split is None:
+        print("the engine before the split: not in this folder's history (a git clone has it)")
+    else:
+        before, now, same = split
+        print(f"the kernel before the split ({BEFORE_SPLIT}, one function) and now, over the "
+              f"same {window:g} s: {1e6 * before:.2f} and {1e6 * now:.2f} us/step "
+              f"({now / before:.2f}x), fastest of {REPEATS}; the same end positions bit for "
+              f"bit: {same}")
     if args.no_yade or yade_executable() is None:
         print("no YADE run" if args.no_yade else "yade not installed: no peer figures")
         return
@@ -173,6 +277,10 @@ def main():
             needed = 1e6 * summary["sim_time_s"] / summary["steps"] / (TARGET_RATIO * yade_rate)
             print(f"          {TARGET_RATIO}x needs peachcal at <= {needed:.2f} us/step over the "
                   f"whole run (it took {1e6 * summary['wall_time_s'] / summary['steps']:.2f})")
+            if command is not None:
+                print(f"          the whole simulate-box command took {command:.1f} s: "
+                      f"{summary['sim_time_s'] / command / yade_rate:,.0f}x YADE at the "
+                      f"paper's dt (target >= {TARGET_RATIO}x)")
 
 
 if __name__ == "__main__":
