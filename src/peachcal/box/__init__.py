@@ -2,7 +2,9 @@
 with.
 
 ``scene`` reads scene files; ``build`` makes the DEM scene and the fruit table;
-``run`` integrates it and writes the run folder; ``measured`` reads measured
+``run`` integrates it into a ``result`` (box.result: the run in memory, and the one
+writer of the run folder); ``frames`` and ``vtk`` give its VTK series; ``ensemble`` and
+``sensitivity`` run many boxes on Dask; ``measured`` reads measured
 deformations; ``observable`` says what a measurement sees; ``validate`` and
 ``scores`` give the paper's metrics; ``trace`` traces a residual to a box effect;
 ``flow`` adds and fits the flow dashpot; ``close_loop`` drives the loop;

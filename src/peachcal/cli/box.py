@@ -27,11 +27,12 @@ __all__ = ["close_loop_cmd", "ensemble_cmd", "sensitivity_cmd", "simulate_box_cm
 @options.seed("Seed of sampled diameters and per-fruit materials.")
 @options.dt()
 @options.resume("Continue an interrupted run in this folder.")
+@options.vtk()
 @options.as_json("Print summary.json on stdout.")
 @options.quiet()
 @guarded
 def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, dt, resume_dir,
-                     as_json, quiet):
+                     frames, as_json, quiet):
     """Run the box of fruit on the vibrating table; write the run folder."""
     from peachcal.box.run import new_run, read_run_record, run_box
     from peachcal.files import emit
@@ -53,7 +54,7 @@ def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, 
           output_folder(run_dir)):
         summary = run_box(params, config, run_dir, seed=seed, dt=dt,
                           resume=resume_dir is not None, progress=update,
-                          render=box_run_figures, record=record)
+                          render=box_run_figures, record=record, vtk=frames)
     emit(summary, as_json=as_json, stream=sys.stdout)
     if not as_json:
         click.echo(box_run_summary(summary, run_dir), err=True)

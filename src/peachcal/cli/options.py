@@ -1,6 +1,6 @@
 """The options the commands share, defined once: the decorators (``--out``, ``--json``,
 ``--plot``, ``--quiet``, ``--workers``/``--scheduler``, ``--scene``, ``--snapshots``,
-``--settle``, ``--seed``, ``--dt``, ``--resume``), a choice whose names come from the
+``--settle``, ``--seed``, ``--dt``, ``--resume``, ``--vtk``), a choice whose names come from the
 library when first needed, and the parsing of the comma-separated values."""
 
 from pathlib import Path
@@ -11,7 +11,7 @@ from peachcal.errors import InputError
 
 __all__ = ["LibraryChoice", "as_json", "dt", "files_argument", "given", "names_list", "out",
            "params_argument", "plot", "quiet", "resume", "scene", "seconds_list", "seed",
-           "settle", "snapshots", "workers"]
+           "settle", "snapshots", "vtk", "workers"]
 
 SCENE_HELP = "Scene YAML (default: the shipped data/scenes/pinto2018.yaml)."
 
@@ -90,6 +90,13 @@ def dt(help="DEM step [s] (default: automatic)."):
 
 def resume(help):
     return click.option("--resume", "resume_dir", type=click.Path(path_type=Path), help=help)
+
+
+def vtk(help="Also write the fruits and walls at the settled start and every snapshot as a "
+             "VTK time series for ParaView (RUN/vtk/fruits.pvd, walls.pvd)."):
+    """--vtk: the box's VTK series (box.vtk); the parameter is the library's ``frames``
+    (box.run.simulate), so that a message naming it says --vtk."""
+    return click.option("--vtk", "frames", is_flag=True, help=help)
 
 
 def seconds_list(text, option="--snapshots"):
