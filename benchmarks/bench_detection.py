@@ -63,7 +63,7 @@ def box_power(replicates):
     noises = (0.05, 0.1, 0.2)
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        run_box(params, config, Path(tmp) / "kv", figures=False)
+        run_box(params, config, Path(tmp) / "kv")
         kv = observable(Path(tmp) / "kv", params, 86400.0)
         print(f"\nbox: share of {replicates} noise replicates traced to viscous-flow "
               "(measured 24 h after; c_flow = none: the false-alarm share)")
@@ -72,7 +72,7 @@ def box_power(replicates):
         for c_flow in (None, 4e7, 2e7, 1e7, 5e6):
             truth = params if c_flow is None else {
                 **params, "dem": {**params["dem"], "c_flow": {"value": c_flow, "unit": "N s/m"}}}
-            run_box(truth, config, Path(tmp) / "truth", figures=False)
+            run_box(truth, config, Path(tmp) / "truth")
             seen = observable(Path(tmp) / "truth", truth, 86400.0)
             seen = with_position(seen)
             pct1 = seen[(seen.pct == "PCT1") & (seen.snapshot_s == 1200.0)].deformation_mm.mean()

@@ -29,7 +29,8 @@ from dataclasses import replace
 import numpy as np
 
 from peachcal.box.build import settled_box
-from peachcal.box.scene import load_scene, psd_profile
+from peachcal.box.excitation import psd_profile
+from peachcal.box.scene import load_scene
 from peachcal.dem.run import Simulation
 from peachcal.dem.yade import run_yade, yade_executable
 from peachcal.demo import LabPipeline

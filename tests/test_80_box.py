@@ -89,14 +89,15 @@ def test_static_limit_is_load_over_k(tmp_path, params, scene_file):
         got = frame[frame.pct == pct].deformation_mm.to_numpy() / 1e3
         np.testing.assert_allclose(got, expected, rtol=1e-4)
     assert (frame.permanent_mm == 0).all()
-    # fruits.csv carries its units in the names; a folder of the older names still reads
+    # fruits.csv carries its units in the names; a folder without them is refused
     fruits = pd.read_csv(tmp_path / "fruits.csv")
     assert list(fruits.columns) == ["layer", "row", "col", "position", "diameter_m", "kn_N_m",
                                     "cn_N_s_m", "c_flow_N_s_m", "below"]
     tau = retardation_times(tmp_path, params)
-    fruits.rename(columns={"kn_N_m": "kn", "cn_N_s_m": "cn"}).to_csv(tmp_path / "fruits.csv")
-    assert retardation_times(tmp_path, params) == tau
     assert tau[1] == pytest.approx(fruits.cn_N_s_m[0] / fruits.kn_N_m[0])
+    fruits.rename(columns={"kn_N_m": "kn", "cn_N_s_m": "cn"}).to_csv(tmp_path / "fruits.csv")
+    with pytest.raises(InputError, match="kn_N_m"):
+        retardation_times(tmp_path, params)
 
 
 def test_symmetric_layout_gives_symmetric_deformations(tmp_path, params, scene_file):

@@ -11,7 +11,8 @@ import pandas as pd
 import pytest
 
 from peachcal.box import ensemble as ens
-from peachcal.box.scene import load_scene, psd_profile
+from peachcal.box.excitation import psd_profile
+from peachcal.box.scene import load_scene
 from peachcal.errors import InputError
 from peachcal.files import dump_yaml
 from tests.population import calibrated_population

@@ -383,7 +383,8 @@ import numpy as np
 import pandas as pd
 
 from peachcal.box.run import run_box
-from peachcal.box.scene import load_scene, psd_profile
+from peachcal.box.excitation import psd_profile
+from peachcal.box.scene import load_scene
 from peachcal.demo import LabPipeline
 from peachcal.report import figures
 from peachcal.transport.profiles import sine_amplitude
@@ -475,10 +476,11 @@ never lifts a fruit; the truck's random peaks pass 1 g, so fruits lift off and l
 which is where the impacts come from. The deformation in the table is the one at
 the snapshot instant, which on a random road may fall in a flight. Peak forces of
 the landings depend on the step (docs/damage.md): compare energies and impacts
-rather than peak forces. The packed box with friction agrees with YADE at this step
-while the fruits stay down; when they lift off, the rubbing contacts' error grows
-(docs/damage.md, "Accuracy with friction"), so read the truck's numbers as
-first estimates."""),
+rather than peak forces. At this step the impacts, the energies and the bottom
+fruits' deformation agree with 16 times smaller steps to 2.4 % (over 128 roads), but
+the deformation between the layers (PCT2, PCT3) comes out ~22 % low: with
+friction and fruits lifting off, an upper fruit rides the lower one too often
+(docs/damage.md, "Accuracy with friction")."""),
     ("code", """figures.damage_map_figure(damage["truck (D4169)"], truck)"""),
 ]
 

@@ -8,17 +8,16 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
-from peachcal.box.scene import psd_profile, read_acceleration_trace
+from peachcal.box.excitation import excitation_of
 from peachcal.dem.builders import box_walls
 from peachcal.dem.contact import Material
 from peachcal.dem.run import Simulation
 from peachcal.dem.scene import Scene
 from peachcal.errors import InputError
 from peachcal.params import as_params
-from peachcal.transport.synthesis import ExcitationStream, default_sample_rate
 from peachcal.units import G0
 
-__all__ = ["CLEARANCE", "PCTS", "FruitTable", "build_box", "excitation_stream", "settled_box"]
+__all__ = ["CLEARANCE", "PCTS", "FruitTable", "build_box", "settled_box"]
 
 PCTS = ("PCT1", "PCT2", "PCT3")
 #: clearance around each fruit in its cell, as a share of the largest diameter
@@ -85,17 +84,6 @@ def _per_fruit_scales(params, n, rng):
     return factors["k"], factors["b"], factors.get("b_flow", np.ones(n))
 
 
-def excitation_stream(config, seed):
-    """The table's random vibration of a psd scene (transport.synthesis.ExcitationStream),
-    seeded by the scene's excitation seed, else by the run's ``seed``."""
-    profile = psd_profile(config)
-    rate = config.sample_rate or default_sample_rate(profile)
-    return ExcitationStream(profile, sample_rate=rate, scales=config.axis_scales,
-                            kurtosis=config.kurtosis,
-                            seed=config.excitation_seed if config.excitation_seed is not None
-                            else seed)
-
-
 def build_box(config, params, seed=0, vibrating=True):
     """The DEM scene of the box and its fruit table (``params``: a params document or
     :class:`Params`)."""
@@ -149,17 +137,7 @@ def build_box(config, params, seed=0, vibrating=True):
         if cs_ratio is not None:
             values["cs"] = cs_ratio * values["cn"]
         fruits.append(Material(density=density, **values))
-    motion = {}
-    if vibrating and config.excitation == "sine" and config.amplitude > 0:
-        motion = {"kind": "sine", "amplitude": (0.0, 0.0, config.amplitude),
-                  "frequency": config.frequency}
-    elif vibrating and config.excitation == "trace":
-        t, x = read_acceleration_trace(config.trace_csv)
-        values = np.column_stack([np.zeros_like(x), np.zeros_like(x), x])
-        motion = {"kind": "trace", "times": t, "values": values}
-    elif vibrating and config.excitation == "psd":
-        stream = excitation_stream(config, seed)
-        motion = {"kind": "stream", "frequency": stream.fs, "feed": stream.displacement}
+    motion = excitation_of(config).wall_motion(config, seed) if vibrating else {}
     walls = box_walls((nx * pitch, ny * pitch), material=0, **motion)
     # fruits of one material share it: the contact laws are one per pair of materials
     materials = list(dict.fromkeys(fruits))

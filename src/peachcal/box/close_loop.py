@@ -416,7 +416,7 @@ def _loop(params, kind, measured, measured_path, after_s, config, work, *, seed,
               f"{', '.join(f'{d:g}' for d in calibrate_on)} s")
     closed = with_flow(params, c_fit, source)
     closed["dem"]["c_flow"]["stderr"] = c_stderr
-    closed["dem"]["model"] = "burgers" if not dem.value("kn2") else "kv2+flow"
+    closed["dem"]["model"] = "burgers" if not dem.value("kn2") else "kv2-flow"
     after = run("after", closed)
     linearity = _linearity(before, probe, after, s)
     remaining = trace(kind, measured, after.central, measured_after_s=after_s,

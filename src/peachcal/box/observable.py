@@ -29,9 +29,8 @@ def retardation_times(run, params):
     """Slowest retardation time [s] per fruit id of a run (a BoxResult or a run folder:
     its fruit table, fruits.csv; a second KV element from params counts as well)."""
     fruits = _fruits(run)
-    # run folders before 0.1's units in the names wrote kn and cn
-    kn = fruits["kn_N_m" if "kn_N_m" in fruits else "kn"].to_numpy(float)
-    cn = fruits["cn_N_s_m" if "cn_N_s_m" in fruits else "cn"].to_numpy(float)
+    kn = fruits["kn_N_m"].to_numpy(float)
+    cn = fruits["cn_N_s_m"].to_numpy(float)
     tau = cn / kn
     dem = as_params(params).dem
     if dem is not None and dem.value("kn2") > 0:

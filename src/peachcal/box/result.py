@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from peachcal.box.excitation import ExcitationRecord
 from peachcal.box.scene import BoxConfig
 from peachcal.errors import InputError
 from peachcal.files import dump_json, open_atomic, write_atomic
@@ -36,21 +37,6 @@ RUN_FILES = ("excitation.parquet", "excitation_psd.csv", "deformations.csv", "fr
              "damage.csv", "contacts.csv", "contact_episodes.parquet", "summary.json")
 #: the run folder's sub-folder of the VTK time series (box.vtk)
 VTK_FOLDER = "vtk"
-
-
-@dataclass(frozen=True, slots=True)
-class ExcitationRecord:
-    """The table acceleration a random-vibration (``psd``) run had, read back from the
-    stream that drove it (transport.synthesis.survey), from the end of the ramp to the
-    end of the run: ``fs`` the sample rate [Hz], ``axes`` the names of the shaking axes,
-    ``blocks`` the record as survey read it, ((first sample, (len(axes), count) float32
-    accelerations [m/s^2]), ...), and ``psd`` excitation_psd.csv's table (None when the
-    record is too short for a Welch estimate)."""
-
-    fs: float
-    axes: tuple
-    blocks: tuple
-    psd: pd.DataFrame | None
 
 
 @dataclass(frozen=True, slots=True)
@@ -221,6 +207,12 @@ def read_deformations(folder):
 
 
 def read_fruits(folder):
-    """fruits.csv of the run folder ``folder`` (as written: folders written before the
-    units were in the names have ``kn``, ``cn``)."""
-    return pd.read_csv(Path(folder) / "fruits.csv")
+    """fruits.csv of the run folder ``folder``; InputError when it lacks the contact
+    columns a reader needs (a folder written by another version)."""
+    path = Path(folder) / "fruits.csv"
+    frame = pd.read_csv(path)
+    missing = [name for name in ("kn_N_m", "cn_N_s_m") if name not in frame]
+    if missing:
+        raise InputError(f"no column {', '.join(missing)} (written by another version of "
+                         "peachcal): run the box again", file=path, key=missing[0])
+    return frame

@@ -24,19 +24,17 @@ import numpy as np
 import pandas as pd
 
 from peachcal import __version__
-from peachcal.box.build import build_box, excitation_stream
+from peachcal.box.build import build_box
 from peachcal.box.damage import compliance_share, damage_tables
+from peachcal.box.excitation import excitation_of
 from peachcal.box.frames import body_frame, stack_height
-from peachcal.box.result import BodyFrame, BoxResult, ExcitationRecord, write_run
+from peachcal.box.result import BodyFrame, BoxResult, write_run
 from peachcal.box.scene import BruiseModel, load_scene, scene_config
 from peachcal.dem.run import Simulation
 from peachcal.dem.scene import PackedScene
 from peachcal.errors import InputError
 from peachcal.files import default_scene, dump_json, finite_or_null, open_atomic, write_atomic
 from peachcal.params import as_params, load_params, validate_params
-from peachcal.transport.profiles import sine_grms_g
-from peachcal.transport.synthesis import AXES, survey
-from peachcal.units import G0
 
 __all__ = ["RUN_RECORD", "box_step", "check_box_step", "check_stream_step", "deformations",
            "fingerprint", "new_run", "read_json_record", "read_run_json", "read_run_record",
@@ -80,50 +78,6 @@ def deformations(packed, table, config, snapshot):
             rows.append({**base, "pct": pct, "deformation_mm": deformation * 1e3,
                          "permanent_mm": flow * flow_share * 1e3})
     return rows
-
-
-def _excitation(config, seed, keep):
-    """summary.json's ``excitation`` and, for a psd excitation, the record of the
-    accelerations the table had (time_s and accel_<axis>_m_s2 at the sample rate, the
-    blocks of excitation.parquet) and their Welch PSD against the profile
-    (excitation_psd.csv), read back from the stream that drove the run
-    (transport.synthesis.survey): (block, :class:`box.result.ExcitationRecord` or None;
-    None also when not ``keep``)."""
-    if config.excitation == "sine":
-        return {"kind": "sine", "frequency_Hz": config.frequency, "amplitude_m": config.amplitude,
-                "grms_g": sine_grms_g(config.amplitude, config.frequency)}, None
-    if config.excitation != "psd":
-        return {"kind": config.excitation}, None
-    stream = excitation_stream(config, seed)
-    moving = [a for a in range(3) if stream.scales[a] > 0]
-    blocks = []
-
-    def write(start, accel):
-        blocks.append((int(start), np.ascontiguousarray(accel[:, moving].T, dtype=np.float32)))
-
-    check = survey(stream, config.duration, writer=write if keep else None)
-    block = {"kind": "psd", **stream.describe(),
-             "target_grms_g": float(np.sqrt(stream.profile.variance()) / G0),
-             "published_grms_g": stream.profile.published_grms_g,
-             "record_s": check["record_s"], "welch_segment_s": check["welch_segment_s"],
-             "checked_band_Hz": check.get("checked_band_Hz"),
-             "welch_segments": check["welch_segments"],
-             "axes": {axis: {k: v for k, v in values.items() if k != "psd_g2_Hz"}
-                      for axis, values in check["axes"].items()},
-             "files": ["excitation.parquet"]}
-    psd = None
-    if "frequency_Hz" in check:
-        table = {"frequency_Hz": check["frequency_Hz"], "target_g2_Hz": check["target_g2_Hz"]}
-        for axis, values in check["axes"].items():
-            scale = stream.scales[AXES.index(axis)] ** 2
-            table[f"target_{axis}_psd_g2_Hz"] = check["target_g2_Hz"] * scale
-            table[f"{axis}_psd_g2_Hz"] = values["psd_g2_Hz"]
-        del table["target_g2_Hz"]
-        psd = pd.DataFrame(table)
-        block["files"].append("excitation_psd.csv")
-    record = None if not keep else ExcitationRecord(
-        fs=stream.fs, axes=tuple(AXES[a] for a in moving), blocks=tuple(blocks), psd=psd)
-    return block, record
 
 
 def _damage_summary(damage, episodes, model):
@@ -196,7 +150,7 @@ def check_box_step(params, config, *, seed=0, dt=None):
     runs: a command that runs many boxes (ensemble, sensitivity) refuses a step the
     signal cannot take once, instead of every run failing on the cluster."""
     step = box_step(config, dt)
-    if config.excitation == "psd":
+    if excitation_of(config).streamed:
         check_stream_step(build_box(config, params, seed, vibrating=True)[0], step)
 
 
@@ -501,7 +455,8 @@ def simulate(params, config, *, seed=0, dt=None, folder=None, resume=False, reco
     episodes, contacts, damage = damage_tables(vib.packed, vib.episodes(open_too=True), table,
                                                config, as_params(params), model)
     steps = vib.steps  # the step counter travels with the state: settling included
-    excitation, excitation_record = _excitation(config, seed, keep_excitation)
+    excitation, excitation_record = excitation_of(config).summary(config, seed,
+                                                                  keep_excitation)
     summary = {
         "scene": config.name,
         "peachcal_version": __version__,

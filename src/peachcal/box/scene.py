@@ -7,22 +7,15 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal
 
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from peachcal import paper
+from peachcal.box.excitation import EXCITATIONS, excitation_of
 from peachcal.errors import InputError
 from peachcal.files import default_scene, read_yaml
-from peachcal.lab.load import read_table
 from peachcal.params import input_error
-from peachcal.transport.profiles import named_profile, read_psd_file
 
-#: a psd excitation's sample rate against its highest frequency, at least (2.56, the
-#: vibration controllers' usual ratio, keeps it clear of the Nyquist frequency)
-MIN_SAMPLES_PER_PERIOD = 2.56
-
-__all__ = ["BoxConfig", "BruiseModel", "SceneFile", "load_scene", "psd_profile",
-           "read_acceleration_trace", "scene_config"]
+__all__ = ["BoxConfig", "BruiseModel", "SceneFile", "load_scene", "scene_config"]
 
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -73,7 +66,7 @@ class FruitSection(_Section):
 
 
 class ExcitationSection(_Section):
-    kind: Literal["sine", "trace", "psd", "none"] = "sine"
+    kind: Literal[tuple(EXCITATIONS)] = "sine"  # the kinds of box/excitation.py
     frequency_Hz: NonNegative = paper.EXCITATION_FREQUENCY
     amplitude_m: NonNegative = paper.EXCITATION_AMPLITUDE
     trace_csv: str | None = None
@@ -250,14 +243,6 @@ def _axis_scales(excitation):
     return tuple(out)
 
 
-def psd_profile(config):
-    """The acceleration PSD of a psd excitation (transport.profiles.Profile), rescaled to
-    its grms_g when given; InputError names the key."""
-    profile = (named_profile(config.profile) if config.profile is not None
-               else read_psd_file(config.psd_csv))
-    return profile.scaled_to(config.grms_g) if config.grms_g is not None else profile
-
-
 def load_scene(path):
     """Read and check a scene file; InputError names the file and the key. A trace
     excitation's file is read here (relative paths from the scene file's folder), so
@@ -273,41 +258,7 @@ def load_scene(path):
     except ValidationError as exc:
         raise input_error(exc, path, known=_KNOWN) from None
     config = BoxConfig.from_file(scene, path.stem)
-    if config.excitation == "sine" and config.amplitude > 0 and not config.frequency > 0:
-        raise InputError("a sine excitation needs a positive frequency", file=path,
-                         key="excitation.frequency_Hz")
-    if config.excitation == "trace":
-        if config.trace_csv is None:
-            raise InputError("a trace excitation needs trace_csv", file=path,
-                             key="excitation.trace_csv")
-        trace = Path(config.trace_csv)
-        config.trace_csv = str(trace if trace.is_absolute() else (path.parent / trace))
-        read_acceleration_trace(config.trace_csv)
-    if config.excitation == "psd":
-        excitation = scene.excitation
-        if (config.profile is None) == (config.psd_csv is None):
-            raise InputError("a psd excitation needs one of profile (a shipped profile) or "
-                             "psd_csv (frequency_Hz, psd_g2_Hz)", file=path,
-                             key="excitation.profile")
-        if excitation.axis_scales is not None and len(excitation.axis_scales) != len(
-                excitation.axes):
-            raise InputError(f"axis_scales needs one scale per axis of {excitation.axes}",
-                             file=path, key="excitation.axis_scales")
-        if config.psd_csv is not None:
-            psd = Path(config.psd_csv)
-            config.psd_csv = str(psd if psd.is_absolute() else (path.parent / psd))
-        try:
-            profile = psd_profile(config)
-        except InputError as exc:
-            if exc.file is None:
-                exc.file = path
-            raise
-        lowest = MIN_SAMPLES_PER_PERIOD * profile.band[1]
-        if config.sample_rate is not None and config.sample_rate < lowest:
-            raise InputError(f"sample_rate_Hz {config.sample_rate:g} is too low for the "
-                             f"profile's {profile.band[1]:g} Hz: at least "
-                             f"{MIN_SAMPLES_PER_PERIOD:g} samples per period ({lowest:g} Hz)",
-                             file=path, key="excitation.sample_rate_Hz")
+    excitation_of(config).check(config, scene.excitation, path)
     return config
 
 
@@ -330,25 +281,3 @@ def scene_config(scene_file=None, *, snapshots=None, settle=None, material=None,
     if diameters:
         config.diameters = diameters
     return config
-
-
-def read_acceleration_trace(path):
-    """(times [s], vertical displacement [m]) from a ``time_s, accel_m_s2`` CSV, integrated
-    twice; the mean velocity and the line through the ends of the displacement are
-    removed, so that the trace repeats without a jump."""
-    from scipy.integrate import cumulative_trapezoid
-
-    table = read_table(path, {"time", "accel"})
-    for quantity in ("time", "accel"):
-        if quantity not in table.columns:
-            raise InputError(f"missing column {quantity!r} (time_s, accel_m_s2)",
-                             file=table.path, key=quantity)
-    t, a = table.columns["time"], table.columns["accel"]
-    if len(t) < 4 or np.any(np.diff(t) <= 0):
-        raise InputError("time must increase strictly over at least 4 rows", file=table.path,
-                         key="time_s")
-    v = cumulative_trapezoid(a, t, initial=0.0)
-    v -= np.mean(v)
-    x = cumulative_trapezoid(v, t, initial=0.0)
-    x -= x[0] + (x[-1] - x[0]) * (t - t[0]) / (t[-1] - t[0])
-    return t - t[0], x

@@ -35,27 +35,27 @@ import numpy as np
 from peachcal import __version__
 from peachcal.box.build import PCTS
 from peachcal.box.ensemble import run_on_dask
+from peachcal.box.excitation import EXCITATIONS, excitation_of
 from peachcal.box.result import as_written
 from peachcal.box.run import check_box_step, simulate
-from peachcal.box.scene import psd_profile
 from peachcal.errors import InputError
 from peachcal.files import REASON_SUFFIX, dump_json, finite_or_null, write_atomic
 from peachcal.params import as_params, validate_params
 
 __all__ = ["INPUTS", "RELATIVE_RANGE", "run_sample", "run_sensitivity", "sensitivity_problem"]
 
-#: input -> (where it lives, meaning)
+#: input -> (where it lives, meaning); the excitations' inputs are their kinds'
+#: (box.excitation), a scene's own kind's only acting
 INPUTS = {"kn": ("dem", "contact stiffness [N/m]"),
           "cn": ("dem", "contact damping [N s/m]"),
           "c_flow": ("dem", "flow viscosity of the contact [N s/m]"),
           "density": ("dem", "fruit density [kg/m^3]"),
           "diameter": ("scene", "mean fruit diameter [m]"),
           "mu": ("dem", "fruit friction coefficient"),
-          "amplitude": ("scene", "excitation amplitude [m]"),
-          "frequency": ("scene", "excitation frequency [Hz]"),
-          "grms": ("scene", "excitation level of a random-vibration profile [g rms]")}
-#: the excitation's inputs, by the scene's excitation kind
-EXCITATION_INPUTS = {"sine": ("amplitude", "frequency"), "psd": ("grms",), "trace": ()}
+          **{name: ("scene", meaning) for kind in EXCITATIONS.values()
+             for name, (_, meaning) in kind.inputs.items()}}
+#: the excitation inputs, by the scene's excitation kind
+EXCITATION_INPUTS = {kind: tuple(record.inputs) for kind, record in EXCITATIONS.items()}
 #: half-width of each input's range, relative to its value
 RELATIVE_RANGE = 0.2
 
@@ -66,14 +66,10 @@ def _nominal(params, config):
     if dem is None:
         raise InputError("no dem section: run calibrate-dem first", key="dem")
     values = {"kn": dem.value("kn"), "cn": dem.value("cn"), "c_flow": dem.value("c_flow"),
-              "density": p.density, "diameter": config.diameter_mean, "mu": dem.value("mu"),
-              "amplitude": config.amplitude, "frequency": config.frequency,
-              "grms": psd_profile(config).grms_g() if config.excitation == "psd" else None}
-    # a scene's other excitation kinds keep the sine's defaults, which move nothing
-    for kind, names in EXCITATION_INPUTS.items():
-        if kind != config.excitation:
-            for name in names:
-                values[name] = None
+              "density": p.density, "diameter": config.diameter_mean, "mu": dem.value("mu")}
+    # a scene's other excitation kinds keep their defaults, which move nothing
+    values.update({name: None for names in EXCITATION_INPUTS.values() for name in names})
+    values.update(excitation_of(config).nominal(config))
     return values
 
 
@@ -117,12 +113,9 @@ def _with_inputs(params, config, values):
     changes = {}
     if "diameter" in values:
         changes["diameter_mean"] = float(values["diameter"])
-    if "amplitude" in values:
-        changes["amplitude"] = float(values["amplitude"])
-    if "frequency" in values:
-        changes["frequency"] = float(values["frequency"])
-    if "grms" in values:
-        changes["grms_g"] = float(values["grms"])
+    for name, (field, _) in excitation_of(config).inputs.items():
+        if name in values:
+            changes[field] = float(values[name])
     return doc, replace(config, diameters="fixed", material="single", **changes)
 
 

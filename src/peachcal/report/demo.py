@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from peachcal import __version__
+from peachcal.box.excitation import EXCITATIONS
 from peachcal.files import shipped_data_dir
 from peachcal.lab.catalogue import CHAINS
 from peachcal.lab.fit import STRUCTURE_ALPHA
@@ -105,16 +106,9 @@ def _series(metrics, kind, which):
 
 
 def _excitation(box):
-    ex = box.get("excitation") or {}
+    ex = box.get("excitation") or {"kind": "sine"}
     vibrated = box["sim_time_s"] - box["settle_s"]
-    kind = ex.get("kind", "sine")
-    if kind == "sine":
-        how = f"at {ex['frequency_Hz']:g} Hz, {ex['amplitude_m'] * 1e3:g} mm"
-    elif kind == "trace":
-        how = "driven by the recorded table acceleration"
-    else:
-        how = "without excitation"
-    return f"{vibrated:g} s {how}"
+    return f"{vibrated:g} s {EXCITATIONS[ex['kind']].describe(ex)}"
 
 
 def _range_cells(m):
