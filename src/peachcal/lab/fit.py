@@ -126,7 +126,7 @@ def residual_structure(residual, t=None, noise=None):
     """Does the residual (at times ``t``; sample order when None) hold more than its
     noise? :func:`peachcal.lab.noise.residual_structure` at :data:`STRUCTURE_ALPHA` and
     :data:`LJUNG_BOX_LAG`: the runs and Ljung–Box tests of the raw residual decide when
-    the noise is white (as before), those of the prewhitened residual when it is
+    the noise is white, those of the prewhitened residual when it is
     OU / AR(1), Bonferroni over the tests that decide. ``structured`` is False in at
     least 99 % of clean cases under either noise.
     ``noise``: the residual's noise model when already estimated (noise.estimate_noise).

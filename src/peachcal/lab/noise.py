@@ -271,7 +271,7 @@ def residual_structure(residual, t=None, *, alpha=STRUCTURE_ALPHA, lag=LJUNG_BOX
     - ``runs_p``, ``ljung_box_p``: the runs and Ljung–Box tests of the raw residual
       (whiteness: under correlated noise they only say that the noise is correlated);
     - ``noise``: the noise model of :func:`estimate_noise` (or the one given);
-    - ``test``: ``"raw"`` (white noise: the raw tests decide, as before) or
+    - ``test``: ``"raw"`` (white noise: the raw tests decide) or
       ``"prewhitened"`` (OU / AR(1) noise: the four tests below decide, Bonferroni);
     - ``whitened_runs_p``: runs test of the innovations' signs; ``whitened_ljung_box_p``:
       Ljung–Box of the innovations, lag - 1 degrees of freedom; ``trend_p``:

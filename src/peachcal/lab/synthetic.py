@@ -64,10 +64,10 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=pape
     zero force in a force column). With either, the displacement is the exact response
     to the true piecewise-linear load (steps at the onset and the unload); a declared
     step then records the load as a step at t = 0 as the lab would. The defaults
-    (0, False) give exactly the curves of the earlier versions.
+    (0, False): a step at t = 0, held.
 
-    phi : lag-1 correlation of the sensor noise, AR(1) of marginal sd ``noise`` (0: white,
-    the same draws as before).
+    phi : lag-1 correlation of the sensor noise, AR(1) of marginal sd ``noise`` (0: white;
+    the draws of a seed are then those of white noise alone).
     """
     params = dict(params or {"k": paper.K, "b": paper.B})
     rng = np.random.default_rng(seed)
