@@ -325,6 +325,37 @@ def read_run_record(run_dir):
     return params, config, record["seed"], record["dt"]
 
 
+def _summary(params, config, seed, settle, vib, table, frame, damage, episodes, model,
+             excitation, wall_times):
+    """summary.json's document of a finished run: ``settle`` and ``vib`` its two
+    Simulations, ``frame`` the deformation rows, ``damage``/``episodes`` its damage
+    tables, ``excitation`` its block, ``wall_times`` {wall_time_s, settle_wall_time_s,
+    run_wall_time_s} [s]."""
+    steps = vib.steps  # the step counter travels with the state: settling included
+    return {
+        "scene": config.name,
+        "peachcal_version": __version__,
+        "seed": seed,
+        "steps": int(steps),
+        "dt_s": vib.dt,
+        "settle_dt_s": settle.dt,
+        "settle_s": config.settle,
+        "sim_time_s": config.settle + config.duration,
+        **wall_times,
+        "excitation": excitation,
+        "energy": _energy_summary(vib.ledger()),
+        "fruit": {"diameters": config.diameters, "material": config.material,
+                  "n": len(table.layer)},
+        "permanent_note": ("zero: a Kelvin-Voigt contact recovers fully when unloaded"
+                           if not _has_flow(params) else
+                           "the flow dashpot's irrecoverable overlap, split between the "
+                           "two bodies by their flow viscosities (the wood does not flow)"),
+        "snapshots": _summary_stats(frame),
+        "damage": _damage_summary(damage, episodes, model),
+        "assumptions": config.assumptions,
+    }
+
+
 def simulate(params, config, *, seed=0, dt=None, folder=None, resume=False, record=None,
              progress=None, frames=False, keep_excitation=True):
     """Settle, vibrate, snapshot: the box run, in memory.
@@ -454,33 +485,13 @@ def simulate(params, config, *, seed=0, dt=None, folder=None, resume=False, reco
     model = BruiseModel(**config.bruise_model) if config.bruise_model is not None else None
     episodes, contacts, damage = damage_tables(vib.packed, vib.episodes(open_too=True), table,
                                                config, as_params(params), model)
-    steps = vib.steps  # the step counter travels with the state: settling included
     excitation, excitation_record = excitation_of(config).summary(config, seed,
                                                                   keep_excitation)
-    summary = {
-        "scene": config.name,
-        "peachcal_version": __version__,
-        "seed": seed,
-        "steps": int(steps),
-        "dt_s": vib.dt,
-        "settle_dt_s": settle.dt,
-        "settle_s": config.settle,
-        "sim_time_s": config.settle + config.duration,
-        "wall_time_s": wall_before + vib.wall_time,
-        "settle_wall_time_s": settle_wall,
-        "run_wall_time_s": wallclock.perf_counter() - start,
-        "excitation": excitation,
-        "energy": _energy_summary(vib.ledger()),
-        "fruit": {"diameters": config.diameters, "material": config.material,
-                  "n": len(table.layer)},
-        "permanent_note": ("zero: a Kelvin-Voigt contact recovers fully when unloaded"
-                           if not _has_flow(params) else
-                           "the flow dashpot's irrecoverable overlap, split between the "
-                           "two bodies by their flow viscosities (the wood does not flow)"),
-        "snapshots": _summary_stats(frame),
-        "damage": _damage_summary(damage, episodes, model),
-        "assumptions": config.assumptions,
-    }
+    summary = _summary(params, config, seed, settle, vib, table, frame, damage, episodes,
+                       model, excitation,
+                       {"wall_time_s": wall_before + vib.wall_time,
+                        "settle_wall_time_s": settle_wall,
+                        "run_wall_time_s": wallclock.perf_counter() - start})
     return BoxResult(config=config, deformations=frame, fruits=table.frame(), damage=damage,
                      summary=summary, contacts=contacts, episodes=episodes,
                      excitation=excitation_record,
