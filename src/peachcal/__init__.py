@@ -27,6 +27,8 @@ _PUBLIC = {
     "calibrate_dem": "peachcal.calibrate",
     "load_scene": "peachcal.box.scene",
     "run_box": "peachcal.box.run",
+    "simulate": "peachcal.box.run",
+    "write_run": "peachcal.box.result",
     "validate": "peachcal.box.validate",
     "close_loop": "peachcal.box.close_loop",
 }

@@ -115,7 +115,29 @@ def creep_scene(inputs, specimen):
 
 def dem_creep_curve(inputs, specimen, times, dt=None):
     """Platen travel [m] of the DEM creep test at ``times`` [s]; also the dt used
-    (``dt``, or less where the explicit springs need it)."""
+    (``dt``, or less where the explicit springs need it).
+
+    Parameters
+    ----------
+    inputs : dict
+        The fruit's contact inputs, :class:`dem.contact.Material` fields in SI (kn
+        [N/m], cn [N s/m] and the richer models' terms).
+    specimen : CreepSpecimen
+        The test: load [N], time under load [s], cylinder height and diameter [m],
+        fruit density [kg/m^3].
+    times : array_like
+        The times of the curve [s], increasing, from the load's application.
+    dt : float, optional
+        The step [s] (capped at half the stability limit of the explicit springs);
+        the scene's automatic step by default.
+
+    Returns
+    -------
+    curve : ndarray
+        The platen's travel at ``times`` [m].
+    dt : float
+        The step used [s].
+    """
     scene = creep_scene(inputs, specimen)
     if dt is not None:
         dt = min(dt, 0.5 * scene.stability_dt())
@@ -187,7 +209,43 @@ def specimen_from_params(params):
 
 def calibrate_dem(params, *, dt=None, target=TARGET_RMSE_REL, max_evaluations=200):
     """Iterate the DEM inputs until the DEM creep curve overlays the fitted curve;
-    ``dt``: the step of the calibration runs [s] (default: the test / 30000)."""
+    ``dt``: the step of the calibration runs [s] (default: the test / 30000).
+
+    Least squares (scipy's ``trf``) on the logarithms of the DEM inputs, from the fitted
+    creep parameters they map to (:data:`DEM_INPUTS`), of the DEM curve's misfit to the
+    fitted model's step response F·J(t) at 200 times over the test, over F/k.
+
+    Parameters
+    ----------
+    params : dict or Params
+        The params document: its ``creep`` section (the model, its fitted parameters
+        in SI, the test's load [N] and duration [s], the specimen's height and
+        diameter [m]) and the fruit density [kg/m^3] (the paper's specimen and a whole
+        peach's density when absent, with a PeachcalWarning).
+    dt : float, optional
+        The step of the calibration runs [s] (default: the time under load / 30000);
+        lowered to half the explicit springs' stability limit where needed.
+    target : float
+        The relative RMSE of the DEM curve against the fit, over F/k, at or below
+        which the calibration counts as converged (default 0.005).
+    max_evaluations : int
+        The most evaluations of the misfit the least squares may take (each one a DEM
+        run).
+
+    Returns
+    -------
+    CalibrationResult
+        The DEM inputs found (kn [N/m], cn [N s/m] and the richer models' terms, in SI)
+        and those it started from, the relative RMSE before and after, iterations, DEM
+        runs, ``converged`` (rmse_rel <= ``target``; not raised), the step used [s],
+        the wall time [s], the times [s], the target, initial and final curves [m].
+
+    Raises
+    ------
+    InputError
+        ``dt`` is not positive, params has no creep section or no load in it, or the
+        creep model has an element without a DEM counterpart.
+    """
     if dt is not None and not dt > 0:
         raise InputError(f"`dt` must be positive, got {dt!r}", argument="dt")
     start = wallclock.perf_counter()
@@ -254,6 +312,28 @@ def dem_sections(result, params):
     The standard error of each DEM input is that of the fitted parameter it started
     from, scaled by the calibration's ratio (the mapping is linear to first order);
     ``dem.correlations`` those parameters' correlations (:func:`_input_correlations`).
+
+    Parameters
+    ----------
+    result : CalibrationResult
+        What :func:`calibrate_dem` found.
+    params : dict or Params
+        The params document it was run on (its creep and friction sections, the fruit
+        density).
+
+    Returns
+    -------
+    dict
+        ``{"dem": ..., "calibration": ...}``: each DEM input with its value, standard
+        error and unit (kn [N/m], cn [N s/m], ...), mu [1] (the friction fit's, else the
+        paper's), ks [N/m] and cs [N s/m] (zero), dt [s] and the density [kg/m^3]; the
+        calibration's iterations, runs, errors, specimen (force_N, duration_s,
+        height_m, diameter_m, sphere_radius_m), wall time [s] and provenance.
+
+    Raises
+    ------
+    InputError
+        params has no creep section or no load in it.
     """
     p = as_params(params)
     creep = p.creep.parameters

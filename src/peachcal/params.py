@@ -298,7 +298,28 @@ def as_params(params):
 
 
 def load_params(path):
-    """Read and validate a params.yaml; the document as read (InputError names the key)."""
+    """Read and validate a params.yaml; the document as read (InputError names the key).
+
+    Parameters
+    ----------
+    path : path
+        The params.yaml (docs/formats.md): its values in SI with a ``unit`` each (the
+        contact's kn [N/m] and cn [N s/m], the friction mu [1], the fruit density
+        [kg/m^3], ...).
+
+    Returns
+    -------
+    dict
+        The document as read, checked against the schema (:func:`as_params` gives its
+        typed view). A fruit density outside the range of whole fruit gives a
+        PeachcalWarning and is kept.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read, is not YAML, is empty, or breaks the schema (naming
+        the key).
+    """
     doc = read_yaml(path, "params")
     if doc is None:
         raise InputError("empty params file", file=path)

@@ -156,7 +156,68 @@ def close_loop(params, measured_path, config, out_dir, *, seed=0, calibrate_on=N
     docstring), ``seed`` its root seed; on the Dask ``client`` as it is, else one to
     ``scheduler`` or a LocalCluster of ``workers`` processes made for the loop.
     ``progress(label, done, total)`` then counts replicates; ``render_ensemble``: the
-    figures of each ensemble folder (run_ensemble's ``render``)."""
+    figures of each ensemble folder (run_ensemble's ``render``).
+
+    Parameters
+    ----------
+    params : dict
+        The params document (its ``dem`` section, from calibrate-dem; the creep
+        section for the flow seen in the lab and, with ``replicates``, its population
+        of 3 or more specimens).
+    measured_path : path
+        The measured box file (box.measured): per fruit or the paper's ranges,
+        deformations in mm, durations [s], an optional ``# measured_after_s:`` [s].
+    config : BoxConfig
+        The scene (box.scene); its snapshots are replaced by the measured durations
+        [s] (on a copy).
+    out_dir : path
+        The output folder; built beside it and moved in at the end, so a failure
+        leaves nothing behind.
+    seed : int
+        The box runs' seed (with ``replicates``, the ensembles' root seed).
+    calibrate_on : list of float, optional
+        The measured durations [s] c_flow is fitted on (default: all but the longest;
+        the only one when there is one); the others are held out.
+    before_run : path, optional
+        A finished simulate-box run folder used as the before run (not with
+        ``replicates``).
+    progress : callable, optional
+        ``progress(label, sim_time, total)`` [s] per box run; with ``replicates``,
+        ``progress(label, done, total)`` in replicates.
+    dt : float, optional
+        The box runs' step [s] (default: the scene's run.dt_s, else automatic).
+    render, render_run, render_ensemble : callable, optional
+        The figures and reports of the loop, of each box run and of each ensemble
+        folder, as above.
+    replicates : int, optional
+        Run every stage as an ensemble of that many boxes (2 or more).
+    workers : int, optional
+        The processes of the LocalCluster made for the ensembles (with
+        ``replicates``).
+    scheduler : str, optional
+        The address of a Dask scheduler to run the ensembles on (with ``replicates``).
+    client : dask.distributed.Client, optional
+        A Dask client to run the ensembles on, used as it is.
+
+    Returns
+    -------
+    dict
+        The close_loop.json document: the observable, durations [s], the errors before
+        and after per PCT and duration (``_mm`` [mm]), the paper's comparison, the
+        residual and its trace, the effect found and, when flow was added, c_flow
+        [N s/m] with its standard error, the probe run, the linearity [mm], ``metrics``
+        and, with ``replicates``, the ensemble's bands and held-out check; the wall time
+        [s].
+
+    Raises
+    ------
+    InputError
+        The measured file, ``calibrate_on``, ``before_run``, the ensemble's options or
+        ``out_dir`` are bad, a measured position is no contact point of the scene, or
+        params has no dem section.
+    SimulationError
+        A box run fails, or fewer than 2 replicates of an ensemble complete.
+    """
     start = wallclock.perf_counter()
     kind, measured = read_measured(measured_path)
     after_s = float(measured.attrs["metadata"].get("measured_after_s", 0.0) or 0.0)

@@ -508,6 +508,48 @@ def run_box(params, config, run_dir, *, seed=0, dt=None, resume=False, progress=
     (report.files.box_run_figures gives the standard ones; none by default); ``vtk``
     writes the VTK series too (box.vtk). The scenes are built and checked before the
     folder is made, so bad inputs leave nothing behind.
+
+    Parameters
+    ----------
+    params : dict or Params
+        The params document (its ``dem`` section and the fruit density).
+    config : BoxConfig
+        The scene (box.scene), with its snapshots [s] and settling time [s].
+    run_dir : path
+        The run folder: checkpoint.npz as the run goes, then the run's files
+        (:func:`box.result.write_run`).
+    seed : int
+        Seeds sampled diameters, per-fruit materials and a psd excitation whose scene
+        has no seed.
+    dt : float, optional
+        The step [s] (default: the scene's run.dt_s, else automatic).
+    resume : bool
+        Continue from ``run_dir``/checkpoint.npz (same inputs, same result).
+    progress : callable, optional
+        ``progress(sim_time, total_time)`` [s], called as the run advances.
+    render : callable, optional
+        ``render(frame, config, damage=damage)`` -> {file name: bytes}, the figures.
+    record : dict, optional
+        The run.json to write into ``run_dir`` once the inputs are checked
+        (:func:`run_record`).
+    vtk : bool
+        Write the VTK series of the fruits and walls (RUN/vtk/).
+
+    Returns
+    -------
+    dict
+        summary.json's document: the inputs, the step [s], the deformation statistics
+        per snapshot and PCT [mm], the energy ledger [J], the damage summary (forces
+        [N], pressures [Pa], energies [J]) and the wall times [s].
+
+    Raises
+    ------
+    InputError
+        A step that is not positive or that a streamed excitation cannot take, a
+        ``run_dir`` that is a file, a checkpoint of other inputs, or bad params.
+    SimulationError
+        The integration fails (a step above the stability limit, a non-finite
+        state).
     """
     result = simulate(params, config, seed=seed, dt=dt, folder=run_dir, resume=resume,
                       record=record, progress=progress, frames=vtk)

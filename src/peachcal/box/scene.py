@@ -246,7 +246,29 @@ def _axis_scales(excitation):
 def load_scene(path):
     """Read and check a scene file; InputError names the file and the key. A trace
     excitation's file is read here (relative paths from the scene file's folder), so
-    that a missing or bad trace fails before any run."""
+    that a missing or bad trace fails before any run.
+
+    Parameters
+    ----------
+    path : path
+        The scene file (YAML, docs/formats.md; :class:`SceneFile` is its schema, each
+        key with its unit in its name: ``kn_N_m``, ``diameter_mean_m``,
+        ``frequency_Hz``, ``settle_s``, ...). An empty file is the defaults.
+
+    Returns
+    -------
+    BoxConfig
+        The scene in SI: the layout, the box wall's kn [N/m], cn [N s/m], mu [1] and
+        density [kg/m^3], the fruit diameter [m], the excitation's frequency [Hz] and
+        amplitude [m], the settling time, snapshots and checkpoint interval [s], the
+        step [s] (None: automatic); named after ``scene``, else the file's stem.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read, is not a YAML mapping, breaks the schema (an unknown
+        key, a value out of its bounds), or its excitation's files are missing or bad.
+    """
     path = Path(path)
     doc = read_yaml(path, "scene")
     if doc is None:
@@ -268,7 +290,32 @@ def scene_config(scene_file=None, *, snapshots=None, settle=None, material=None,
     ``data/scenes/pinto2018.yaml``) with, where given, its ``run.snapshots_s`` replaced
     by ``snapshots`` (a list of times [s]), its ``run.settle_s`` by ``settle`` [s], its
     ``fruit.material`` by ``material`` and its ``fruit.diameters`` by ``diameters``;
-    InputError names the argument."""
+    InputError names the argument.
+
+    Parameters
+    ----------
+    scene_file : path, optional
+        The scene file (:func:`load_scene`); the shipped pinto2018.yaml by default.
+    snapshots : list of float, optional
+        The snapshot times [s] after settling (run.snapshots_s); the last is the
+        vibration's duration.
+    settle : float, optional
+        The settling time under gravity before the vibration [s] (run.settle_s), >= 0.
+    material : str, optional
+        ``"single"`` or ``"per-fruit"`` (fruit.material).
+    diameters : str, optional
+        ``"fixed"`` or ``"sampled"`` (fruit.diameters).
+
+    Returns
+    -------
+    BoxConfig
+        The scene in SI with those fields replaced.
+
+    Raises
+    ------
+    InputError
+        The scene file is bad (:func:`load_scene`), or ``settle`` is negative.
+    """
     config = load_scene(default_scene() if scene_file is None else scene_file)
     if snapshots:
         config.snapshots = list(snapshots)

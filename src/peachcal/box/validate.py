@@ -50,14 +50,47 @@ BAND_ALPHA = 0.1
 
 
 def read_run(run_dir):
-    """deformations.csv of a run folder (box.result.read_deformations)."""
+    """deformations.csv of a run folder (box.result.read_deformations).
+
+    Parameters
+    ----------
+    run_dir : path
+        A simulate-box run folder.
+
+    Returns
+    -------
+    DataFrame
+        One row per fruit, contact point and snapshot: ``snapshot_s`` [s], fruit_id,
+        layer, row, col, pct, ``deformation_mm`` and ``permanent_mm`` [mm].
+
+    Raises
+    ------
+    InputError
+        The folder has no deformations.csv.
+    """
     return read_deformations(run_dir)
 
 
 def run_params(run_dir):
     """The params a run was made with, from its run.json (written by simulate-box,
     read by box.run.read_run_json); {} when the folder has none (box.run.run_box called
-    without a record): the retardation times then come from fruits.csv alone."""
+    without a record): the retardation times then come from fruits.csv alone.
+
+    Parameters
+    ----------
+    run_dir : path
+        A simulate-box run folder.
+
+    Returns
+    -------
+    dict
+        The params document of its run.json, or {}.
+
+    Raises
+    ------
+    InputError
+        run.json is there but cannot be read.
+    """
     try:
         _, record = read_run_json(run_dir)
     except (OSError, ValueError) as err:
@@ -70,7 +103,17 @@ def run_params(run_dir):
 
 
 def is_ensemble(run_dir):
-    """True for an ``ensemble`` folder (ensemble.json and its replicates)."""
+    """True for an ``ensemble`` folder (ensemble.json and its replicates).
+
+    Parameters
+    ----------
+    run_dir : path
+        A run or ensemble folder.
+
+    Returns
+    -------
+    bool
+    """
     return (Path(run_dir) / "ensemble.json").is_file()
 
 
@@ -88,7 +131,34 @@ def _ensemble_params(run_dir):
 def observed_ensemble(run_dir, after_s, params=None):
     """(every replicate's deformations as the measurement sees them, with ``replicate``;
     the slowest retardation time [s] over the replicates, or None when ``after_s`` is 0).
-    ``params``: those the ensemble was run with (default: its ensemble_inputs.json)."""
+    ``params``: those the ensemble was run with (default: its ensemble_inputs.json).
+
+    Parameters
+    ----------
+    run_dir : path
+        An ensemble folder (its replicates/NNN run folders; those without a
+        summary.json, unfinished, are left out).
+    after_s : float
+        The time from the end of the test to the measurement [s]; 0: the deformation
+        under load.
+    params : dict, optional
+        The params the ensemble was run with, for the fruits' retardation times.
+
+    Returns
+    -------
+    members : DataFrame
+        Every completed replicate's deformations.csv rows (``deformation_mm`` [mm] as
+        the measurement sees it, ``under_load_mm`` [mm] beside it when ``after_s``),
+        with a ``replicate`` column.
+    tau : float or None
+        The slowest retardation time over the replicates [s]; None when ``after_s``
+        is 0.
+
+    Raises
+    ------
+    InputError
+        No replicate is complete.
+    """
     if params is None:
         params = _ensemble_params(run_dir) if after_s else {}
     folders = sorted((Path(run_dir) / "replicates").glob("[0-9]*"))
@@ -131,6 +201,27 @@ def _overall(metrics):
 
 
 def per_fruit_metrics(sim, exp):
+    """The paper's per-fruit metrics per PCT and duration: simulated and measured
+    deformations paired by layer and position (measured replicates averaged), sorted by
+    the measured value.
+
+    Parameters
+    ----------
+    sim : DataFrame
+        The run's deformations (:func:`read_run`): ``snapshot_s`` [s], layer, row, col,
+        pct, ``deformation_mm`` [mm].
+    exp : DataFrame
+        The measured per-fruit file (box.measured.read_measured): ``duration_s`` [s],
+        pct, layer, position, ``deformation_mm`` [mm].
+
+    Returns
+    -------
+    dict
+        {pct: {duration (``f"{d:g}"``): {n, rmse_mm [mm], r2, r2_trend (null with a
+        ``_reason`` when undefined), share_within_0.2mm, share_under_0.2mm,
+        share_over_0.2mm, events: {measured_mm, simulated_mm} [mm]}}}; a duration
+        that is no snapshot of the run, or with no pair, is left out.
+    """
     exp = (exp.groupby(["duration_s", "pct", "layer", "position"], as_index=False)
            .deformation_mm.mean())
     sim = with_position(sim)
@@ -178,6 +269,28 @@ def _covered(a0, a1, b0, b1):
 
 
 def range_metrics(sim, ranges):
+    """The simulated range of deformations against measured ranges, per PCT and
+    duration (the paper's published summary).
+
+    Parameters
+    ----------
+    sim : DataFrame
+        The run's deformations (:func:`read_run`): ``snapshot_s`` [s], pct,
+        ``deformation_mm`` [mm].
+    ranges : DataFrame
+        The measured ranges file (box.measured.read_measured): ``duration_s`` [s], pct,
+        ``exp_min_mm``, ``exp_max_mm`` [mm] and, optionally, the paper's YADE range
+        ``sim_min_mm``, ``sim_max_mm`` [mm].
+
+    Returns
+    -------
+    dict
+        {pct: {duration (``f"{d:g}"``): {sim_min_mm, sim_max_mm, exp_min_mm,
+        exp_max_mm [mm], range_overlap (intersection over union), measured_range_covered
+        (share), inside_measured_range, mean_minus_measured_midpoint_mm [mm] and, with
+        the paper's range, paper_sim_range_overlap, paper_sim_measured_range_covered}}};
+        a duration that is no snapshot of the run is left out.
+    """
     metrics = {}
     for _, r in ranges.iterrows():
         s = sim[np.isclose(sim.snapshot_s, r.duration_s) & (sim.pct == r.pct)]
@@ -222,7 +335,26 @@ def ensemble_range_scores(sim, ranges, alpha=BAND_ALPHA):
     the share of the measured range it covers (``coverage``); and the measured range's
     ends against the replicates' simulated ranges: each replicate's smallest and
     largest deformation form an ensemble of minima and of maxima, scored by the interval
-    score of their 90 % interval and by CRPS (scoringrules), in mm."""
+    score of their 90 % interval and by CRPS (scoringrules), in mm.
+
+    Parameters
+    ----------
+    sim : DataFrame
+        Every replicate's deformations (:func:`observed_ensemble`): ``snapshot_s`` [s],
+        pct, ``deformation_mm`` [mm], replicate.
+    ranges : DataFrame
+        The measured ranges: ``duration_s`` [s], pct, ``exp_min_mm``, ``exp_max_mm``
+        [mm].
+    alpha : float
+        The band's central share is 1 - ``alpha`` (default :data:`BAND_ALPHA`, 90 %).
+
+    Returns
+    -------
+    dict
+        {pct: {duration: {band_q05_mm, band_q95_mm [mm], coverage (share), replicates,
+        min and max: {measured_mm, sim_q05_mm, sim_q95_mm [mm], inside,
+        interval_score_mm, crps_mm [mm]}}}}.
+    """
     out = {}
     for _, r in ranges.iterrows():
         s = sim[np.isclose(sim.snapshot_s, r.duration_s) & (sim.pct == r.pct)]
@@ -251,7 +383,25 @@ def ensemble_fruit_scores(sim, exp, alpha=BAND_ALPHA):
     """An ensemble against per-fruit measurements, per PCT and duration: each measured
     fruit (position) against its replicates' deformations there: ``coverage`` (share
     of measured values inside their 90 % band), mean ``interval_score_mm`` and mean
-    ``crps_mm`` (scoringrules)."""
+    ``crps_mm`` (scoringrules).
+
+    Parameters
+    ----------
+    sim : DataFrame
+        Every replicate's deformations (:func:`observed_ensemble`): ``snapshot_s`` [s],
+        layer, row, col, pct, ``deformation_mm`` [mm], replicate.
+    exp : DataFrame
+        The measured per-fruit file: ``duration_s`` [s], pct, layer, position,
+        ``deformation_mm`` [mm] (replicates averaged).
+    alpha : float
+        The band's central share is 1 - ``alpha`` (default :data:`BAND_ALPHA`, 90 %).
+
+    Returns
+    -------
+    dict
+        {pct: {duration: {n, replicates, coverage (share), interval_score_mm [mm],
+        crps_mm [mm]}}}.
+    """
     exp = (exp.groupby(["duration_s", "pct", "layer", "position"], as_index=False)
            .deformation_mm.mean())
     sim = with_position(sim)
@@ -295,7 +445,35 @@ def _ensemble_median(sim):
 def validate(run_dir, measured_path):
     """The validate document: kind, the observable, metrics per PCT and duration (like
     for like: what the measurement sees), ``under_load_metrics`` when the measurement
-    was taken after the test (the paper's comparison), and the inputs."""
+    was taken after the test (the paper's comparison), and the inputs.
+
+    Parameters
+    ----------
+    run_dir : path
+        A simulate-box run folder, or an ``ensemble`` folder (its replicates scored as
+        an ensemble, their median taken for the per-fruit metrics).
+    measured_path : path
+        The measured file (box.measured): per fruit (``duration_s``, pct, layer,
+        position, ``deformation_mm``) or ranges (``exp_min_mm``, ``exp_max_mm``),
+        deformations in mm, with an optional ``# measured_after_s:`` [s].
+
+    Returns
+    -------
+    doc : dict
+        The validate document: kind, run, measured, ``measured_after_s`` [s], the
+        observable, ``tolerance_mm`` [mm], ``metrics`` (:func:`per_fruit_metrics` or
+        :func:`range_metrics`), ``durations_not_simulated_s`` [s]; with
+        ``measured_after_s``, ``retardation_s`` [s] and ``under_load_metrics``; per
+        fruit, ``overall``; an ensemble, ``ensemble`` (replicates, band, scores).
+    measured : DataFrame
+        The measured file as read, deformations in mm.
+
+    Raises
+    ------
+    InputError
+        The measured file or the run folder is bad or incomplete, or no measured
+        duration is a snapshot of the run.
+    """
     kind, measured = read_measured(measured_path)
     after_s = float(measured.attrs.get("metadata", {}).get("measured_after_s", 0.0) or 0.0)
     sim, tau = _observed(run_dir, after_s)

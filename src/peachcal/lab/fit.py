@@ -253,6 +253,42 @@ def fit_creep(test, model="kv", extras=(), locate_onset=True, seeds=True):
     start's polish fails and ``seeds`` is True, it is retried from fixed seeds around
     the plain KV fit (slow where an element is degenerate: the diagnosis, which tries
     a dozen chains per curve, passes False and takes the failure as non-convergence).
+
+    Parameters
+    ----------
+    test : CreepTest
+        The test, in SI: t [s], x [m], force [N].
+    model : str
+        The constitutive model, a name of :data:`CREEP_MODELS` (``"kv"``, the paper's
+        Kelvin–Voigt element, by default; ``"burgers"``, ``"kv2"``, ...).
+    extras : iterable of str
+        Extra terms, names of :data:`EXTRA_TERMS` (``"offset"`` x0 [m], ``"drift"``
+        [m/s], ``"ramp"``, ``"onset"`` t_on [s]).
+    locate_onset : bool
+        Add the ``onset`` term where the test's load lands between two samples.
+    seeds : bool
+        Retry from fixed seeds around the plain KV fit when the projected start's
+        polish fails.
+
+    Returns
+    -------
+    CreepFit
+        The fitted parameters (:class:`Param`, SI: stiffnesses k [N/m], dampings b
+        [N s/m], times [s]) with standard errors, their correlations, statistics (rmse
+        [m], r2, aic, bic, the residual's noise), ``converged`` and the message, the
+        fit ``curve`` and ``residual`` [m] at test.t, the residual tests and, with the
+        specimen's height and diameter, the moduli E [Pa] and viscosities eta [Pa s].
+        Non-convergence is reported (``converged`` False, a PeachcalWarning), not
+        raised.
+
+    Raises
+    ------
+    InputError
+        ``model`` is unknown, the test has too few samples for the model, an extra term
+        needs what the test lacks, or the displacement under load does not end
+        positive.
+    FitError
+        The model is not finite at its start.
     """
     if model not in CREEP_MODELS:
         raise InputError(f"unknown creep model {model!r}: choose one of "
@@ -455,7 +491,33 @@ FRICTION_FIT_MODELS = ("coulomb", "offset", "load-dependent")
 
 def fit_friction(tests, model="coulomb"):
     """Fit the pooled trials of ``tests``: ``coulomb`` F = mu N through the origin,
-    ``offset`` F = c + mu N, ``load-dependent`` F = (mu + beta N) N."""
+    ``offset`` F = c + mu N, ``load-dependent`` F = (mu + beta N) N.
+
+    Ordinary least squares (statsmodels) of the shear force on the normal force over
+    every trial of every test.
+
+    Parameters
+    ----------
+    tests : iterable of FrictionTest
+        The shear-box tests: normal force N [N] and shear force F [N] per trial.
+    model : str
+        One of :data:`FRICTION_FIT_MODELS`: ``"coulomb"`` (default), ``"offset"`` or
+        ``"load-dependent"``.
+
+    Returns
+    -------
+    FrictionFit
+        The friction coefficient mu [1] with its standard error and 95 % confidence
+        interval, the offset c [N] (``offset``) or the slope beta [1/N]
+        (``load-dependent``), statistics (rmse [N], r2, aic, bic, n), the residual
+        tests, the pooled normal and shear forces and the fit curve [N]. A mu outside
+        0-2 gives a PeachcalWarning.
+
+    Raises
+    ------
+    InputError
+        ``model`` is unknown, or there are too few trials for it.
+    """
     if model not in FRICTION_FIT_MODELS:
         raise InputError(f"unknown friction model {model!r}: choose "
                          f"{', '.join(FRICTION_FIT_MODELS)}", key="model")

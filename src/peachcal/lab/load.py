@@ -195,6 +195,28 @@ def read_creep_csv(path):
     before or after the jump, and the fit takes it on the side it lies nearer; rows
     that repeat a time stamp are averaged into one sample (with a PeachcalWarning); a
     time that goes back is an error.
+
+    Parameters
+    ----------
+    path : path
+        The CSV file: ``time_s`` and ``displacement_mm`` / ``displacement_m`` or
+        ``strain`` [1] (with ``# specimen_height_m:``), the load as ``# force_N:`` (a step
+        at t = 0) or a ``force_N`` column; any unit suffix of units.py, converted to SI.
+
+    Returns
+    -------
+    CreepTest
+        Time t [s], displacement x [m] (positive in compression), force [N] per
+        sample, ``step_load``, the file's sha256 and metadata (suffixed keys in SI), the
+        specimen's height [m] and diameter [m] when given.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read as UTF-8 CSV, a column or metadata value is missing,
+        unknown or not a finite number, displacement and strain (or ``# force_N:`` and
+        a force column) are both given, a force is negative, time goes back, or a step
+        load has negative times; names the file, line and column or key.
     """
     table = read_table(path, CREEP_QUANTITIES)
     t = _require(table, "time")
@@ -248,6 +270,28 @@ def read_friction_csv(path):
     Raw masses (the paper's method): N = normal_mass * g, F = hanging_mass * g;
     ``# container_mass_kg:`` adds the container to every hanging mass. ``# tare_N:``
     is subtracted from F in both forms.
+
+    Parameters
+    ----------
+    path : path
+        The CSV file, one row per trial: ``normal_force_N`` and ``shear_force_N``, or
+        ``normal_mass_kg`` and ``hanging_mass_kg`` (any unit suffix of units.py); an
+        optional ``trial`` column. Metadata: ``# g_m_s2:`` (gravity [m/s^2], default
+        units.G0), ``# tare_N:`` [N] and ``# container_mass_kg:`` [kg].
+
+    Returns
+    -------
+    FrictionTest
+        Normal force N [N] and shear force F [N] (net of the tare) per trial, whether
+        they came from masses, the tare [N], g [m/s^2], the file's sha256 and metadata.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read, force and mass columns are mixed or one is missing, a
+        value is not a finite number, a normal load is not positive, a shear force is
+        negative after the tare, ``tare_N`` is negative, or there are fewer than 2
+        trials.
     """
     table = read_table(path, FRICTION_QUANTITIES)
     cols, meta = table.columns, table.metadata
