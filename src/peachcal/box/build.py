@@ -86,7 +86,32 @@ def _per_fruit_scales(params, n, rng):
 
 def build_box(config, params, seed=0, vibrating=True):
     """The DEM scene of the box and its fruit table (``params``: a params document or
-    :class:`Params`)."""
+    :class:`Params`).
+
+    Parameters
+    ----------
+    config : BoxConfig
+        The scene (box.scene): layout, packing, the box wall's kn [N/m], cn [N s/m],
+        mu [1] and density [kg/m^3], the fruit diameters [m], the excitation.
+    params : dict or Params
+        The params (its ``dem`` contact inputs in SI: kn [N/m], cn [N s/m], c_flow
+        [N s/m], ...; the fruit density [kg/m^3]; the creep population for per-fruit
+        materials).
+    seed : int
+        Seeds sampled diameters, per-fruit materials and a psd excitation whose scene
+        has no seed.
+    vibrating : bool
+        Give the walls the excitation's motion (False: at rest, for settling).
+
+    Returns
+    -------
+    scene : dem.scene.Scene
+        The spheres stacked in their cells and the box's walls, gravity -G0 along z
+        [m/s^2] (SI).
+    table : FruitTable
+        Per fruit: layer, row, col, position, diameter [m], kn [N/m], cn [N s/m],
+        c_flow [N s/m], the fruit below.
+    """
     params = as_params(params)
     rng = np.random.default_rng(seed)
     inputs, density = _dem_inputs(params)
@@ -156,7 +181,33 @@ def settled_box(config, params, seed=0, dt=None, settle=None):
     left them (default: the scene's settling time; ``dt`` the step, default the
     automatic one), and the fruit table: a common start for comparing engines, steps
     and solvers over a window of vibration. Only the positions are handed over (a box
-    run, box.run.run_box, hands over the whole state)."""
+    run, box.run.run_box, hands over the whole state).
+
+    Parameters
+    ----------
+    config : BoxConfig
+        The scene.
+    params : dict or Params
+        The params (as :func:`build_box`).
+    seed : int
+        As :func:`build_box`.
+    dt : float, optional
+        The settling step [s]; the settling scene's automatic step by default.
+    settle : float, optional
+        The settling time [s]; the scene's run.settle_s by default.
+
+    Returns
+    -------
+    scene : dem.scene.Scene
+        The vibrating scene, its spheres at the settled positions [m].
+    table : FruitTable
+        The fruit table (as :func:`build_box`).
+
+    Raises
+    ------
+    SimulationError
+        ``dt`` is not positive or above the stability limit, or the settling fails.
+    """
     settle_scene, table = build_box(config, params, seed, vibrating=False)
     settling = Simulation(settle_scene, dt=dt)
     settling.run_until(config.settle if settle is None else settle)

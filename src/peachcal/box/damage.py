@@ -35,7 +35,26 @@ def fruit_moduli(params, table):
     main Kelvin–Voigt spring of every creep model; the population's mean, or the one
     fit), the specimens' height h and cross-section A, times the fruit's kn over the
     box's mean kn (per-fruit materials). The series elements of the richer models
-    (k_inst, kn2) are left out: E is the main spring's."""
+    (k_inst, kn2) are left out: E is the main spring's.
+
+    Parameters
+    ----------
+    params : Params
+        The typed params (its creep section: k [N/m] and the specimens' height and
+        diameter [m]).
+    table : FruitTable
+        The box's fruits (box.build), with each fruit's kn [N/m].
+
+    Returns
+    -------
+    ndarray
+        E per fruit [Pa].
+
+    Raises
+    ------
+    InputError
+        The creep section, its k or the specimens' geometry is missing.
+    """
     creep = params.creep
     if creep is None or "k" not in creep.parameters:
         raise InputError("the Hertz pressure needs the creep fit's k (fit-creep)",
@@ -52,7 +71,24 @@ def fruit_moduli(params, table):
 
 
 def hertz_pressure(force, e_star, r_star):
-    """The largest pressure [Pa] of a Hertz contact under ``force`` [N]."""
+    r"""The largest pressure [Pa] of a Hertz contact under ``force`` [N].
+
+    .. math:: p_0 = \left(\frac{6 F E^{*2}}{\pi^3 R^{*2}}\right)^{1/3}
+
+    Parameters
+    ----------
+    force : array_like
+        The normal force [N] (a negative one counts as 0).
+    e_star : array_like
+        The contact's effective modulus E* [Pa].
+    r_star : array_like
+        The contact's effective radius R* [m].
+
+    Returns
+    -------
+    ndarray
+        The peak pressure [Pa].
+    """
     force = np.maximum(np.asarray(force, dtype=float), 0.0)
     return np.cbrt(6.0 * force * e_star**2 / (math.pi**3 * r_star**2))
 
@@ -60,7 +96,23 @@ def hertz_pressure(force, e_star, r_star):
 def bruise_volume(model, energy, force):
     """Bruise volume [m^3] of impacts absorbing ``energy`` [J] at peak ``force`` [N] in
     one fruit, by the scene's bruise model (box.scene.BruiseModel), 0 below its
-    threshold."""
+    threshold.
+
+    Parameters
+    ----------
+    model : BruiseModel
+        ``energy-linear`` (a [mm^3], b [mm^3/J], threshold_J [J]) or ``force-power``
+        (c [mm^3], n, threshold_N [N]).
+    energy : array_like
+        The energy the fruit's share of each impact dissipated [J].
+    force : array_like
+        Each impact's peak force [N].
+
+    Returns
+    -------
+    ndarray
+        The bruise volume per impact [m^3].
+    """
     energy, force = np.asarray(energy, float), np.asarray(force, float)
     if model.kind == "energy-linear":
         mm3 = np.where(energy > model.threshold_J,
@@ -75,7 +127,18 @@ def compliance_share(k_self, k_other):
     """Share of a contact's overlap (and energy) taken by the body of stiffness k_self
     (series springs; a zero stiffness is rigid). The same rule with the flow
     viscosities splits the irrecoverable overlap (a zero c_flow does not flow).
-    Elementwise on arrays."""
+    Elementwise on arrays.
+
+    Parameters
+    ----------
+    k_self, k_other : array_like
+        The two bodies' stiffnesses [N/m] (or flow viscosities [N s/m]).
+
+    Returns
+    -------
+    ndarray
+        k_other / (k_self + k_other) [1]; 1 where k_other is 0, 0 where k_self is.
+    """
     k_self, k_other = np.asarray(k_self, float), np.asarray(k_other, float)
     with np.errstate(divide="ignore", invalid="ignore"):
         share = k_other / (k_self + k_other)
@@ -86,7 +149,37 @@ def damage_tables(packed, episodes, table, config, params, model=None):
     """(episodes, contacts, fruits) frames of a run: ``packed`` the vibrated scene after
     the run, ``episodes`` its contact episodes (Simulation.episodes(open_too=True)),
     ``table`` the fruit table, ``model`` the bruise model (None: no bruise columns).
-    Without the creep test's k and specimen geometry the pressures are NaN."""
+    Without the creep test's k and specimen geometry the pressures are NaN.
+
+    Parameters
+    ----------
+    packed : PackedScene
+        The vibrated scene after the run (its contact slots and dissipated energies).
+    episodes : ndarray
+        The contact episodes (kernels.EV_* columns, SI).
+    table : FruitTable
+        The box's fruits (diameters [m], kn [N/m]).
+    config : BoxConfig
+        The scene (Poisson's ratio, the box wall's kn [N/m]).
+    params : Params
+        The typed params (for :func:`fruit_moduli`).
+    model : BruiseModel, optional
+        The bruise model.
+
+    Returns
+    -------
+    episodes : DataFrame
+        Per contact episode: fruit_id, other, ``start_s``, ``end_s`` [s], impact,
+        ``impact_speed_m_s`` [m/s], ``peak_force_N`` [N], ``max_pressure_Pa`` [Pa],
+        ``dissipated_J`` [J], other_fruit_id (0: a wall).
+    contacts : DataFrame
+        Per contact touched: fruit_id, other, peak force [N], peak pressure [Pa],
+        dissipated energy [J], impacts.
+    fruits : DataFrame
+        Per fruit: layer, row, col, peak force [N], peak pressure [Pa], its share of
+        the dissipated energy [J], impacts, damage_index (energy over the box's mean)
+        and, with ``model``, ``bruise_volume_mm3`` [mm^3] and bruised.
+    """
     nu = config.poisson_ratio
     try:
         moduli = fruit_moduli(params, table)

@@ -377,7 +377,24 @@ def resume_ensemble(out_dir, params_file=None, *, replicates=None):
 
 def local_workers(workers=None, scheduler=None):
     """The worker processes of a local cluster: ``workers`` (checked: 1 or more), by
-    default all cores; None with a ``scheduler`` (its cluster has its own)."""
+    default all cores; None with a ``scheduler`` (its cluster has its own).
+
+    Parameters
+    ----------
+    workers : int, optional
+        The worker processes asked for.
+    scheduler : str, optional
+        The address of a Dask scheduler.
+
+    Returns
+    -------
+    int or None
+
+    Raises
+    ------
+    InputError
+        ``workers`` is below 1.
+    """
     if workers is not None and not workers >= 1:
         raise InputError(f"`workers` must be 1 or more, got {workers!r}", argument="workers")
     return workers or (None if scheduler else os.cpu_count() or 1)
@@ -387,7 +404,19 @@ def local_workers(workers=None, scheduler=None):
 @contextlib.contextmanager
 def dask_client(workers=None, scheduler=None):
     """A Dask client to ``scheduler``, or to a LocalCluster of ``workers`` processes with
-    one thread each; closed (with its cluster) on leaving."""
+    one thread each; closed (with its cluster) on leaving.
+
+    Parameters
+    ----------
+    workers : int, optional
+        The LocalCluster's worker processes (Dask's default when None).
+    scheduler : str, optional
+        The address of a running Dask scheduler; no local cluster then.
+
+    Yields
+    ------
+    dask.distributed.Client
+    """
     import logging
 
     from dask.distributed import Client, LocalCluster
@@ -476,6 +505,52 @@ def run_ensemble(params, config, out_dir, *, replicates, seed=0, vary=("populati
     (:func:`ensemble_record`), once the inputs are checked. ``keep(replicate)``: called
     with each :class:`Replicate` as it arrives, once stored (close-loop takes what the
     measurement sees from it); none by default, so that the driver keeps nothing.
+
+    Parameters
+    ----------
+    params : dict
+        The params document (its ``dem`` section, the fruit density and, for ``vary``
+        population, a creep population of 3 or more specimens).
+    config : BoxConfig
+        The scene (box.scene), with its snapshots [s] and settling time [s].
+    out_dir : path
+        The ensemble folder (replicates/NNNN/, deformations.parquet/, ensemble.json).
+    replicates : int
+        The number of boxes, 1 or more.
+    seed : int
+        The root seed: replicate i's seeds are spawned from it (:func:`replicate_seeds`).
+    vary : iterable of str
+        What each replicate draws, among :data:`VARY`: ``"population"`` (per-fruit
+        materials), ``"diameters"``, ``"uncertainty"`` (kn [N/m], cn [N s/m], c_flow
+        [N s/m] from their standard errors).
+    workers : int, optional
+        The processes of the LocalCluster made when neither ``client`` nor
+        ``scheduler`` is given.
+    scheduler : str, optional
+        The address of a Dask scheduler.
+    client : dask.distributed.Client, optional
+        A client used as it is.
+    resume : bool
+        Run only the replicates not yet done in ``out_dir``.
+    dt : float, optional
+        The step [s] (default: the scene's run.dt_s, else automatic).
+    progress, render, record, keep : optional
+        As above.
+
+    Returns
+    -------
+    dict
+        ensemble.json's document: replicates, completed, seed, vary, workers,
+        scheduler, the wall time [s], the scene, ``quantiles`` per PCT and snapshot
+        (q05 ... q95, min, max, mean, sd [mm]) and the replicates that failed twice,
+        with their errors.
+
+    Raises
+    ------
+    InputError
+        Bad params, ``replicates`` below 1, an unknown ``vary`` or a population
+        without 3 specimens, an ``out_dir`` that is a file, or a step the scene's
+        streamed excitation cannot take.
     """
     params = validate_params(params, "params")
     if replicates < 1:

@@ -27,7 +27,27 @@ def _fruits(run):
 
 def retardation_times(run, params):
     """Slowest retardation time [s] per fruit id of a run (a BoxResult or a run folder:
-    its fruit table, fruits.csv; a second KV element from params counts as well)."""
+    its fruit table, fruits.csv; a second KV element from params counts as well).
+
+    Parameters
+    ----------
+    run : BoxResult or path
+        The run, in memory or its folder (fruits.csv: ``kn_N_m`` [N/m], ``cn_N_s_m``
+        [N s/m]).
+    params : dict or Params
+        The params it was run with (its ``dem`` kn2 [N/m] and cn2 [N s/m]); {} for
+        none.
+
+    Returns
+    -------
+    dict
+        {fruit id (1-based): cn / kn, or cn2 / kn2 when longer [s]}.
+
+    Raises
+    ------
+    InputError
+        fruits.csv lacks the contact columns (another version's run folder).
+    """
     fruits = _fruits(run)
     kn = fruits["kn_N_m"].to_numpy(float)
     cn = fruits["cn_N_s_m"].to_numpy(float)
@@ -41,7 +61,31 @@ def retardation_times(run, params):
 def observable(run, params, measured_after_s):
     """deformations.csv of a run (a BoxResult or a run folder) with ``deformation_mm``
     replaced by what the measurement sees ``measured_after_s`` [s] after the test
-    (module docstring); the deformation under load is kept as ``under_load_mm``."""
+    (module docstring); the deformation under load is kept as ``under_load_mm``.
+
+    Parameters
+    ----------
+    run : BoxResult or path
+        The run, in memory or its folder.
+    params : dict or Params
+        The params it was run with (for the retardation times).
+    measured_after_s : float
+        The time from the end of the test to the measurement [s]; 0: the deformation
+        under load.
+
+    Returns
+    -------
+    DataFrame
+        deformations.csv's rows (``snapshot_s`` [s], fruit_id, layer, row, col, pct,
+        ``deformation_mm``, ``permanent_mm`` [mm]) with ``deformation_mm`` what the
+        measurement sees [mm] and ``under_load_mm`` [mm].
+
+    Raises
+    ------
+    InputError
+        A run folder without deformations.csv, or (with ``measured_after_s``) with
+        a fruits.csv of another version.
+    """
     frame = (as_written(run.deformations) if isinstance(run, BoxResult)
              else read_deformations(run))
     frame["under_load_mm"] = frame.deformation_mm
@@ -57,7 +101,24 @@ def observed_replicates(runs, params, measured_after_s):
     """(every replicate's deformations as the measurement sees them, with ``replicate``
     first, in replicate order; the slowest retardation time [s] over the replicates, or
     None when ``measured_after_s`` is 0) of an ensemble's ``runs``: (replicate index,
-    run) pairs, each run a BoxResult or a replicate's folder. None for no runs."""
+    run) pairs, each run a BoxResult or a replicate's folder. None for no runs.
+
+    Parameters
+    ----------
+    runs : iterable of (int, BoxResult or path)
+        The replicates' indices and runs.
+    params : dict or Params
+        The params they were run with (for the retardation times).
+    measured_after_s : float
+        The time from the end of the test to the measurement [s].
+
+    Returns
+    -------
+    members : DataFrame or None
+        :func:`observable` of every run (deformations in mm), with ``replicate``.
+    tau : float or None
+        The slowest retardation time over the replicates [s].
+    """
     frames, taus = [], []
     for index, run in sorted(runs, key=lambda pair: pair[0]):
         frame = observable(run, params, measured_after_s)

@@ -75,7 +75,33 @@ def _nominal(params, config):
 
 def sensitivity_problem(params, config, ranges=None):
     """SALib's problem: the inputs with a nonzero value that the scene uses, each over
-    [1 - s, 1 + s] times its value (``ranges``: {input: s} to change s)."""
+    [1 - s, 1 + s] times its value (``ranges``: {input: s} to change s).
+
+    Parameters
+    ----------
+    params : dict or Params
+        The params document (its ``dem`` section and the fruit density).
+    config : BoxConfig
+        The scene (its mean diameter [m] and excitation).
+    ranges : dict, optional
+        {input of :data:`INPUTS`: relative half-width s, 0 < s < 1}; the others
+        :data:`RELATIVE_RANGE`.
+
+    Returns
+    -------
+    problem : dict
+        SALib's ``num_vars``, ``names`` and ``bounds`` (in each input's SI unit: kn
+        [N/m], cn and c_flow [N s/m], density [kg/m^3], diameter [m], mu [1], the
+        excitation's).
+    nominal : dict
+        Every input's nominal value (SI), None where the scene's kind has none.
+
+    Raises
+    ------
+    InputError
+        params has no dem section, an input of ``ranges`` is unknown or does not act
+        here, or its range is not between 0 and 1.
+    """
     ranges = dict(ranges or {})
     unknown = [name for name in ranges if name not in INPUTS]
     if unknown:
@@ -122,7 +148,24 @@ def _with_inputs(params, config, values):
 def run_sample(params, config, values, dt=None):
     """One box run at the input ``values``: {PCT: mean deformation [mm] at the last
     snapshot}, of the deformations as the run folder would hold them
-    (box.result.as_written)."""
+    (box.result.as_written).
+
+    Parameters
+    ----------
+    params : dict
+        The params document.
+    config : BoxConfig
+        The scene; run with one material and fixed diameters, seed 0.
+    values : dict
+        {input of :data:`INPUTS`: value in its SI unit}.
+    dt : float, optional
+        The step [s] (default: the scene's run.dt_s, else automatic).
+
+    Returns
+    -------
+    dict
+        {PCT: mean deformation [mm]}; NaN for a PCT the scene has no contact of.
+    """
     doc, scene = _with_inputs(params, config, values)
     result = simulate(doc, scene, seed=0, dt=dt, keep_excitation=False)
     frame = as_written(result.deformations)
@@ -132,7 +175,51 @@ def run_sample(params, config, values, dt=None):
 
 def run_sensitivity(params, config, out_dir, *, samples, seed=0, ranges=None, workers=None,
                     scheduler=None, client=None, dt=None, progress=None, render=None):
-    """Sample, run, analyse; write and return sensitivity.json (docs/formats.md)."""
+    """Sample, run, analyse; write and return sensitivity.json (docs/formats.md).
+
+    Parameters
+    ----------
+    params : dict
+        The params document (its ``dem`` section and the fruit density).
+    config : BoxConfig
+        The scene; its last snapshot [s] is the output's time.
+    out_dir : path
+        The folder sensitivity.json (and the figures) go into.
+    samples : int
+        N of Saltelli's sampling, a power of 2: N (D + 2) box runs for D inputs.
+    seed : int
+        Seeds the Sobol' sampling and the bootstrap.
+    ranges : dict, optional
+        {input: relative half-width} (:func:`sensitivity_problem`).
+    workers : int, optional
+        The processes of the LocalCluster made when neither ``client`` nor
+        ``scheduler`` is given.
+    scheduler : str, optional
+        The address of a Dask scheduler.
+    client : dask.distributed.Client, optional
+        A client used as it is.
+    dt : float, optional
+        The step [s] (default: the scene's run.dt_s, else automatic).
+    progress : callable, optional
+        ``progress(done, total)`` in box runs.
+    render : callable, optional
+        ``render(doc)`` -> {file name: bytes or text}, written beside sensitivity.json.
+
+    Returns
+    -------
+    dict
+        sensitivity.json's document: samples, runs, seed, the wall time [s], the
+        output (mean deformation per PCT at ``snapshot_s`` [s], in mm), each input's
+        nominal, low and high (SI), and per PCT the first-order and total indices S1,
+        ST with their 95 % confidence half-widths (null with a reason when undefined).
+
+    Raises
+    ------
+    InputError
+        Bad params or ``ranges``, ``samples`` not a power of 2 of at least 2, a step
+        the streamed excitation cannot take, an ``out_dir`` that is a file, or a box run
+        that failed twice.
+    """
     from SALib.analyze import sobol as analyze
     from SALib.sample import sobol as sample
 
