@@ -70,17 +70,15 @@ def driver_peak(out_dir, n, seed=SEED):
     peak memory of that work: {n, python_B (tracemalloc's peak: Python objects, NumPy
     and pandas), arrow_B (the peak of Arrow's default memory pool, since the process
     started: run this in a fresh process, :func:`measure_driver`), peak_B (their sum,
-    an upper bound), quantiles}. The results are drawn before the measurement starts
-    (a worker made them)."""
+    an upper bound), quantiles}. Each result arrives as the driver stores the one before
+    (a worker made it: it is drawn here, and counts while the driver holds it)."""
     rng = np.random.default_rng(seed)
-    results = [synthetic_result(i, rng) for i in range(n)]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     tracemalloc.start()
     try:
         for i in range(n):
-            ens.store_replicate(out_dir, results[i])
-            results[i] = None  # handed over, as future.release() does
+            ens.store_replicate(out_dir, synthetic_result(i, rng))
         deformations = ens.deformation_parts(out_dir, n)
         quantiles = ens.ensemble_quantiles(deformations)
         ens.write_deformations_csv(deformations, out_dir / "deformations.csv")

@@ -47,6 +47,7 @@ scene file and its hash, the options), ``deformations.parquet/``, ``deformations
 """
 
 import contextlib
+import gc
 import hashlib
 import json
 import math
@@ -217,6 +218,11 @@ def store_replicate(out_dir, replicate):
     part.parent.mkdir(exist_ok=True)
     with open_atomic(part, "wb") as fh:
         pq.write_table(table, fh)
+    # what storing a replicate leaves is garbage in reference cycles (the JSON encoder's
+    # closures of an indented document, pandas' frames and their Arrow buffers): freed
+    # now, the driver's memory stays flat however many replicates arrive (a full
+    # collection costs milliseconds; a replicate's box run, seconds)
+    gc.collect()
 
 
 def deformation_parts(out_dir, replicates):
