@@ -115,8 +115,8 @@ class Simulation:
         self.wall_time += wallclock.perf_counter() - start
         if status != kernels.OK:
             raise SimulationError(f"step {self.steps + 1} at t = {self.time:.6g} s: "
-                                  f"{_STATUS[status]}; dt = {self.dt:.3g} s (lower it with "
-                                  "--dt, or check the contact parameters)")
+                                  f"{_STATUS[status]}; dt = {self.dt:.3g} s (lower the step, "
+                                  "or check the contact parameters)")
         self._check_energy()
 
     def drain(self):
