@@ -68,7 +68,7 @@ def test_preload_row_at_t0_is_baseline_not_step_response(write, seed):
 
 
 def test_t0_sample_after_the_jump_is_still_step_response():
-    """A t = 0 row that already carries the jump (every earlier file) fits as before."""
+    """A t = 0 row that already carries the jump (every earlier file) fits as a jump at t = 0."""
     test = creep_test(INSTANT, model="kv-instant", seed=3)
     assert test.x[0] > 4e-4
     fit = _quiet(fit_creep, test, "kv-instant")
