@@ -39,3 +39,21 @@ def test_each_field_combines_by_its_rule_and_reaches_the_law_table(name):
     row = packed.laws[packed.law_index[0, 1]]
     assert row[LAW_FIELDS.index(name)] == getattr(law, name)
     np.testing.assert_array_equal(row, [getattr(law, field) for field in LAW_FIELDS])
+
+
+def test_the_packed_table_is_the_combination_rule_for_every_pair_of_materials():
+    """The law table, made for all pairs at once, holds for each pair exactly what
+    contact.combine gives it: materials with zero (rigid) and nonzero coefficients."""
+    rng = np.random.default_rng(7)
+    materials = [Material(**{name: float(rng.choice([0.0, rng.uniform(0.1, 1e4)]))
+                             for name in LAW_FIELDS if name not in ("kn", "cn")},
+                          kn=float(rng.uniform(1.0, 1e4)), cn=float(rng.uniform(1.0, 1e4)))
+                 for _ in range(5)] + [Material(kn=9840.0, mu=0.8)]  # a wood, cn = 0
+    scene = Scene(materials=materials, positions=[[0.1 * k, 0, 0.05] for k in range(6)],
+                  radii=0.05, sphere_material=np.arange(6), walls=[Wall((0, 0, 0), (0, 0, 1), 0)])
+    packed = scene.pack()
+    for a, one in enumerate(materials):
+        for b, other in enumerate(materials):
+            law = combine(one, other)
+            np.testing.assert_array_equal(packed.laws[packed.law_index[a, b]],
+                                          [getattr(law, name) for name in LAW_FIELDS])

@@ -15,7 +15,6 @@ import numpy as np
 from peachcal.dem import kernels
 from peachcal.dem.contact import (
     LAW_FIELDS,
-    ContactLaw,
     Material,
     auto_dt,
     combine,
@@ -100,6 +99,9 @@ class Scene:
     velocities: np.ndarray | None = None
     blocked: np.ndarray | None = None  # (n, 6) bool: vx vy vz wx wy wz held at zero
     loads: np.ndarray | None = None  # (n, 3) constant external force [N]
+    #: contact_laws' list and what it was made from (the time step and the packing ask
+    #: for it in turn; with a material per fruit it is long)
+    _contact_laws: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
         self.positions = np.atleast_2d(np.asarray(self.positions, dtype=float))
@@ -133,6 +135,10 @@ class Scene:
         """(law, effective mass) of every kind of sphere–sphere and sphere–wall pair. The
         spheres alike in material and radius are one kind: the list holds the same laws
         and masses as one taken pair by pair, and is as short as the kinds are few."""
+        made_of = (tuple(self.materials), self.sphere_material.tobytes(), self.radii.tobytes(),
+                   tuple(w.material for w in self.walls))
+        if self._contact_laws is not None and self._contact_laws[0] == made_of:
+            return self._contact_laws[1]
         masses = self.masses
         kinds = {}
         for i, (m, r) in enumerate(zip(self.sphere_material, self.radii, strict=True)):
@@ -148,6 +154,7 @@ class Scene:
             for j in partners:
                 m_eff = masses[i] * masses[j] / (masses[i] + masses[j])
                 out.append((self.law(mi, self.sphere_material[j]), m_eff))
+        self._contact_laws = (made_of, out)
         return out
 
     def auto_dt(self):
@@ -228,14 +235,7 @@ class PackedScene:
             if w.kind == "loaded":
                 self.free[3 * n + j] = 1.0
 
-        n_mat = len(scene.materials)
-        laws, index = [], np.zeros((n_mat, n_mat), np.int64)
-        for a in range(n_mat):
-            for b in range(n_mat):
-                index[a, b] = len(laws)
-                laws.append(_law_row(combine(scene.materials[a], scene.materials[b])))
-        self.laws = np.array(laws, float)
-        self.law_index = index
+        self.laws, self.law_index = _law_table(scene.materials)
         self.mat_s = scene.sphere_material.copy()
         self.mat_w = np.array([w.material for w in scene.walls], np.int64)
 
@@ -515,6 +515,16 @@ def _pair_of_key(keys, n):
     return a, keys - starts[a] + a + 1
 
 
-def _law_row(law: ContactLaw):
-    """The law table's row of a contact law, in contact.LAW_FIELDS order."""
-    return [getattr(law, name) for name in LAW_FIELDS]
+def _law_table(materials):
+    """The law table of every pair of materials, row a n + b for materials a and b (n of
+    them), columns in LAW_FIELDS order, and the (n, n) index of the rows: each
+    coefficient the two materials' in series (contact.series: a zero one is rigid), mu
+    the smaller (contact.combine), for all pairs at once."""
+    n = len(materials)
+    values = np.array([[getattr(m, name) for name in LAW_FIELDS] for m in materials], float)
+    a, b = values[:, None, :], values[None, :, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        table = np.where(a == 0, b, np.where(b == 0, a, a * b / (a + b)))
+    mu = LAW_FIELDS.index("mu")
+    table[:, :, mu] = np.minimum(a[:, :, mu], b[:, :, mu])
+    return table.reshape(n * n, len(LAW_FIELDS)), np.arange(n * n, dtype=np.int64).reshape(n, n)
