@@ -40,15 +40,14 @@ from peachcal.dem import kernels
 from peachcal.dem.builders import PAPER_FRUIT, box_walls, fruit_box
 from peachcal.dem.contact import Material
 from peachcal.dem.run import Simulation
-from peachcal.dem.scene import Scene, Wall
+from peachcal.dem.scene import PackedScene, Scene, Wall
 
 #: how each scene is run: calls of so many steps (the kernel's per-call state, the warm
 #: start and the preconditioner's schedule, makes the pattern part of the trajectory)
 CALLS = {"paper_box": (4, 750), "packed_truck": (4, 750), "four_element": (4, 500),
          "creep_platen": (3, 500)}
-#: the state compared, besides the ended contact episodes
-FIELDS = ("pos", "vel", "angvel", "w_s", "w_sdot", "state", "shear", "delta2", "dflow",
-          "fprev", "u_prev", "time", "energy", "counters", "dissipated", "apart", "episode")
+#: the state compared (the slots' fields laid out by key), besides the ended episodes
+FIELDS = tuple(name for name in PackedScene.STATE_FIELDS if name != "slot_key")
 
 def _table_signal(start, count, rate=1024.0):
     """A truck-like table displacement [m] sampled at ``rate`` [Hz]: three sines of

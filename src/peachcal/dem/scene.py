@@ -256,15 +256,15 @@ class PackedScene:
         self._slot_a[:n * nw] = np.repeat(np.arange(n), nw)
         self._slot_b[:n * nw] = np.tile(np.arange(nw), n)
         self._slot_wall[:n * nw] = 1
-        self._key[:n * nw] = n * (n - 1) // 2 + np.arange(n * nw)
+        self._key[:n * nw] = n * (n - 1) // 2 + np.arange(n * nw)  # kernels.wall_key
         self._index_slots()
 
     def _allocate(self, capacity, keep=0):
         """The slot table's arrays for ``capacity`` slots, the first ``keep`` of the old
         ones copied; the rest apart and without history; with the workspace and the
         kernel's inputs made anew for them."""
-        def fresh(name, shape, dtype=float, fill=0):
-            array = np.full(shape, fill, dtype)
+        def fresh(name, shape, dtype=float):
+            array = np.full(shape, self.EMPTY.get(name[1:], 0), dtype)
             if keep:
                 array[:keep] = getattr(self, name)[:keep]
             return array
@@ -278,9 +278,9 @@ class PackedScene:
         self._dflow = fresh("_dflow", capacity)
         self._fprev = fresh("_fprev", capacity)
         self._key = fresh("_key", capacity, np.int64)
-        # the damage record per slot (kernels.Damage): every slot starts apart
+        # the damage record per slot (kernels.Damage): every slot starts apart (EMPTY)
         self._dissipated = fresh("_dissipated", capacity)
-        self._apart = fresh("_apart", capacity, fill=1.0)
+        self._apart = fresh("_apart", capacity)
         self._episode = fresh("_episode", (capacity, 5))
         events = np.zeros((capacity + EVENT_ROWS, 7))
         if keep:
@@ -297,7 +297,6 @@ class PackedScene:
 
     def _index_slots(self):
         """The hash table and the key order of the slots in use."""
-        self._table[:] = -1
         kernels.index_slots(self.kernel_inputs[3])
 
     def grow(self):
@@ -385,9 +384,8 @@ class PackedScene:
             self.grow()
         n, nw = len(self.radius), len(self.w_kind)
         for name in ("_slot_a", "_slot_b", "_slot_wall", "_state", "_shear", "_delta2",
-                     "_dflow", "_fprev", "_key", "_dissipated", "_episode"):
-            getattr(self, name)[...] = 0
-        self._apart[...] = 1.0
+                     "_dflow", "_fprev", "_key", "_dissipated", "_apart", "_episode"):
+            getattr(self, name)[...] = self.EMPTY.get(name[1:], 0)
         self._used[0] = len(keys)
         self._key[:len(keys)] = keys
         pairs = n * (n - 1) // 2
@@ -439,9 +437,8 @@ class PackedScene:
         """The key of the pair of sphere a and sphere (or wall) b (kernels.layout)."""
         n = len(self.radius)
         if wall:
-            return n * (n - 1) // 2 + a * len(self.w_kind) + b
-        a, b = min(a, b), max(a, b)
-        return a * n - a * (a + 1) // 2 + (b - a - 1)
+            return int(kernels.wall_key(a, b, n, len(self.w_kind)))
+        return int(kernels.pair_key(min(a, b), max(a, b), n))
 
     def slot_of(self, a, b, wall=False):
         """Index of the contact slot between sphere a and sphere (or wall) b; a pair of

@@ -21,13 +21,15 @@ from peachcal.dem.kernels.contacts import (
     episode_row,
     index_slots,
     new_slot,
+    pair_key,
     slot_of_key,
     sort_order,
+    wall_key,
 )
 from peachcal.dem.kernels.layout import *  # noqa: F403  (the kernels' vocabulary)
 from peachcal.dem.kernels.layout import workspace
 from peachcal.dem.kernels.step import advance
 from peachcal.dem.kernels.walls import stream_end, wall_displacements
 
-__all__ = ["advance", "episode_row", "index_slots", "new_slot", "slot_of_key", "sort_order",
-           "stream_end", "wall_displacements", "workspace"]
+__all__ = ["advance", "episode_row", "index_slots", "new_slot", "pair_key", "slot_of_key",
+           "sort_order", "stream_end", "wall_displacements", "wall_key", "workspace"]

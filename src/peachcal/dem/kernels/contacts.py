@@ -612,9 +612,11 @@ def contact_geometry(t0, dt, bodies, walls, laws_in, slots, damage, ws, force_sc
 
 @njit(**HELPER)
 def index_slots(slots):
-    """The hash table (emptied by the caller) and the key order of the slots in use."""
+    """The hash table and the key order of the slots in use, made anew."""
     slot_key, used, table = slots[8], slots[9], slots[10]
     size = table.shape[0]
+    for h in range(size):
+        table[h] = -1
     for c in range(used[0]):
         h = _hash(slot_key[c], size)
         while table[h] >= 0:
