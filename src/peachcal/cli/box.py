@@ -3,14 +3,13 @@
 (box.close_loop). Each parses, calls the library with report.files' render hooks and a
 progress bar, and prints report.summaries' text on stderr."""
 
-import sys
 from pathlib import Path
 
 import click
 
 from peachcal.cli import options
 from peachcal.cli.errors import guarded
-from peachcal.cli.outputs import check_output, output_folder, write_outputs
+from peachcal.cli.outputs import check_output, output_folder, print_result, write_outputs
 from peachcal.cli.progress import progress_bar
 from peachcal.errors import InputError
 
@@ -35,7 +34,6 @@ def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, 
                      frames, as_json, quiet):
     """Run the box of fruit on the vibrating table; write the run folder."""
     from peachcal.box.run import new_run, read_run_record, run_box
-    from peachcal.files import emit
     from peachcal.report.files import box_run_figures
     from peachcal.report.summaries import box_run_summary
 
@@ -55,9 +53,8 @@ def simulate_box_cmd(params_file, scene_file, run_dir, snapshots, settle, seed, 
         summary = run_box(params, config, run_dir, seed=seed, dt=dt,
                           resume=resume_dir is not None, progress=update,
                           render=box_run_figures, record=record, vtk=frames)
-    emit(summary, as_json=as_json, stream=sys.stdout)
-    if not as_json:
-        click.echo(box_run_summary(summary, run_dir), err=True)
+    print_result(summary, as_json=as_json,
+                 summary=lambda: box_run_summary(summary, run_dir))
 
 
 @click.command("ensemble")
@@ -86,7 +83,6 @@ def ensemble_cmd(params_file, replicates, out_dir, vary, scene_file, snapshots, 
                  workers, scheduler, resume_dir, dt, as_json, quiet):
     """Run many box replicates on Dask; write the bands of fruit deformation."""
     from peachcal.box.ensemble import local_workers, new_ensemble, resume_ensemble, run_ensemble
-    from peachcal.files import emit
     from peachcal.report.files import ensemble_figures
     from peachcal.report.summaries import ensemble_failures, ensemble_summary
 
@@ -113,9 +109,8 @@ def ensemble_cmd(params_file, replicates, out_dir, vary, scene_file, snapshots, 
           output_folder(out_dir)):
         doc = run_ensemble(out_dir=Path(out_dir), workers=workers, scheduler=scheduler,
                            progress=update, render=ensemble_figures, **job)
-    emit(doc, as_json=as_json, stream=sys.stdout)
-    if not as_json:
-        click.echo(ensemble_summary(doc, max(job["config"].snapshots), out_dir), err=True)
+    print_result(doc, as_json=as_json,
+                 summary=lambda: ensemble_summary(doc, max(job["config"].snapshots), out_dir))
     for line in ensemble_failures(doc):
         click.echo(f"peachcal: error: {line}", err=True)
     if doc["failed"]:
@@ -148,7 +143,6 @@ def sensitivity_cmd(params_file, samples, out_dir, ranges, scene_file, snapshots
     from peachcal.box.ensemble import local_workers
     from peachcal.box.scene import scene_config
     from peachcal.box.sensitivity import run_sensitivity
-    from peachcal.files import emit
     from peachcal.params import load_params
     from peachcal.report.files import sensitivity_figures
     from peachcal.report.summaries import sensitivity_summary
@@ -171,9 +165,8 @@ def sensitivity_cmd(params_file, samples, out_dir, ranges, scene_file, snapshots
         doc = run_sensitivity(params, config, out_dir, samples=samples, seed=seed,
                               ranges=parsed, workers=workers, scheduler=scheduler, dt=dt,
                               progress=update, render=sensitivity_figures)
-    emit(doc, as_json=as_json, stream=sys.stdout)
-    if not as_json:
-        click.echo(sensitivity_summary(doc, out_dir), err=True)
+    print_result(doc, as_json=as_json,
+                 summary=lambda: sensitivity_summary(doc, out_dir))
 
 
 @click.command("validate")
@@ -187,16 +180,14 @@ def sensitivity_cmd(params_file, samples, out_dir, ranges, scene_file, snapshots
 def validate_cmd(run_dir, measured, out, as_json, plot):
     """Compare a box run with measured deformations (the paper's metrics)."""
     from peachcal.box.validate import validate
-    from peachcal.files import emit
     from peachcal.report.figures import validation_figure
     from peachcal.report.summaries import validation_summary
 
     out, plot = check_output(out), check_output(plot, figure=True, option="--plot")
     doc, _ = validate(run_dir, measured)
     write_outputs(out, lambda: doc, plot, lambda: validation_figure(doc))
-    emit(doc, as_json=as_json, stream=sys.stdout)
-    if not as_json:
-        click.echo(validation_summary(doc), err=True)
+    print_result(doc, as_json=as_json,
+                 summary=lambda: validation_summary(doc))
 
 
 @click.command("close-loop")
@@ -236,7 +227,6 @@ def close_loop_cmd(params_file, measured, scene_file, out_dir, calibrate_on, mat
     rerun, report the error before and after."""
     from peachcal.box.close_loop import close_loop
     from peachcal.box.scene import scene_config
-    from peachcal.files import emit
     from peachcal.params import load_params
     from peachcal.report.files import box_run_figures, close_loop_files, ensemble_figures
     from peachcal.report.summaries import close_loop_summary
@@ -254,9 +244,8 @@ def close_loop_cmd(params_file, measured, scene_file, out_dir, calibrate_on, mat
                          scheduler=scheduler, render_ensemble=ensemble_figures)
     if plot is not None:
         write_outputs(None, None, plot, lambda: _close_loop_figure(doc))
-    emit(doc, as_json=as_json, stream=sys.stdout)
-    if not as_json:
-        click.echo(close_loop_summary(doc, out_dir), err=True)
+    print_result(doc, as_json=as_json,
+                 summary=lambda: close_loop_summary(doc, out_dir))
 
 
 def _close_loop_figure(doc):

@@ -1,12 +1,12 @@
 """``peachcal demo``: the whole pipeline on the shipped data (peachcal.demo)."""
 
-import sys
 from pathlib import Path
 
 import click
 
 from peachcal.cli import options
 from peachcal.cli.errors import guarded
+from peachcal.cli.outputs import print_result
 
 __all__ = ["demo_cmd"]
 
@@ -19,10 +19,8 @@ __all__ = ["demo_cmd"]
 def demo_cmd(out_dir, as_json):
     """Run the pipeline on the shipped data into one folder with a report."""
     from peachcal.demo import run_demo
-    from peachcal.files import emit
     from peachcal.report.summaries import demo_summary
 
     summary = run_demo(out_dir)
-    emit(summary, as_json=as_json, stream=sys.stdout)
-    if not as_json:
-        click.echo(demo_summary(summary, Path(out_dir)), err=True)
+    print_result(summary, as_json=as_json,
+                 summary=lambda: demo_summary(summary, Path(out_dir)))

@@ -2,13 +2,12 @@
 ``calibrate-dem`` (calibrate). Each parses, calls the library, writes through
 cli.outputs and prints report.summaries' text on stderr."""
 
-import sys
 
 import click
 
 from peachcal.cli import options
 from peachcal.cli.errors import guarded
-from peachcal.cli.outputs import check_output, merged, write_outputs
+from peachcal.cli.outputs import check_output, merged, print_result, write_outputs
 from peachcal.cli.progress import progress_bar
 from peachcal.errors import InputError
 
@@ -39,7 +38,6 @@ def _friction_models():
 @guarded
 def fit_creep_cmd(files, model, out, as_json, plot):
     """Fit a creep model to one or several creep-test CSV files."""
-    from peachcal.files import emit
     from peachcal.lab.pipeline import fit_creep_files
     from peachcal.report.figures import creep_figure
     from peachcal.report.summaries import creep_summary
@@ -48,9 +46,8 @@ def fit_creep_cmd(files, model, out, as_json, plot):
     with progress_bar("file", show=len(files) >= 5, leave=False) as update:
         fits, sections = fit_creep_files(files, model, progress=update)
     write_outputs(out, merged(out, sections), plot, lambda: creep_figure(fits))
-    emit(sections["creep"], as_json=as_json, stream=sys.stdout)
-    if not as_json:
-        click.echo(creep_summary(sections["creep"]), err=True)
+    print_result(sections["creep"], as_json=as_json,
+                 summary=lambda: creep_summary(sections["creep"]))
 
 
 @click.command("fit-friction")
@@ -65,7 +62,6 @@ def fit_creep_cmd(files, model, out, as_json, plot):
 @guarded
 def fit_friction_cmd(files, model, out, as_json, plot):
     """Fit the Coulomb friction coefficient to shear-box CSV files (trials pooled)."""
-    from peachcal.files import emit
     from peachcal.lab.pipeline import fit_friction_files
     from peachcal.report.figures import friction_figure
     from peachcal.report.summaries import friction_summary
@@ -73,9 +69,8 @@ def fit_friction_cmd(files, model, out, as_json, plot):
     out, plot = check_output(out), check_output(plot, figure=True, option="--plot")
     fit, doc = fit_friction_files(files, model)
     write_outputs(out, merged(out, {"friction": doc}), plot, lambda: friction_figure(fit))
-    emit(doc, as_json=as_json, stream=sys.stdout)
-    if not as_json:
-        click.echo(friction_summary(doc), err=True)
+    print_result(doc, as_json=as_json,
+                 summary=lambda: friction_summary(doc))
 
 
 @click.command("calibrate-dem")
@@ -88,7 +83,6 @@ def fit_friction_cmd(files, model, out, as_json, plot):
 def calibrate_dem_cmd(params_file, out, as_json, plot, dt):
     """Calibrate the DEM contact inputs until the DEM creep test overlays the fit."""
     from peachcal.calibrate import calibrate_dem, dem_sections
-    from peachcal.files import emit
     from peachcal.params import load_params, merge_params
     from peachcal.report.figures import calibration_figure
     from peachcal.report.summaries import calibration_summary
@@ -104,6 +98,5 @@ def calibrate_dem_cmd(params_file, out, as_json, plot, dt):
     # call names the same file as PARAMS)
     write_outputs(out, lambda: merge_params(None, {**params, **sections}), plot,
                   lambda: calibration_figure(result))
-    emit(sections, as_json=as_json, stream=sys.stdout)
-    if not as_json:
-        click.echo(calibration_summary(result), err=True)
+    print_result(sections, as_json=as_json,
+                 summary=lambda: calibration_summary(result))

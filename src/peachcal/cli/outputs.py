@@ -10,7 +10,8 @@ from pathlib import Path
 
 from peachcal.errors import InputError, PeachcalError
 
-__all__ = ["FIGURE_SUFFIXES", "check_output", "merged", "output_folder", "write_outputs"]
+__all__ = ["FIGURE_SUFFIXES", "check_output", "merged", "output_folder", "print_result",
+           "write_outputs"]
 
 log = logging.getLogger("peachcal")
 
@@ -74,3 +75,17 @@ def output_folder(folder):
         if created:
             shutil.rmtree(folder, ignore_errors=True)
         raise
+
+
+def print_result(doc, *, as_json, summary):
+    """A command's result: the document as JSON on stdout with ``--json``, else the text
+    ``summary()`` returns (report.summaries) on stderr."""
+    import sys
+
+    import click
+
+    from peachcal.files import emit
+
+    emit(doc, as_json=as_json, stream=sys.stdout)
+    if not as_json:
+        click.echo(summary(), err=True)
