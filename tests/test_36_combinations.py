@@ -111,20 +111,27 @@ def test_a_3000_point_diagnosis_tries_the_pairs():
 
 
 def test_the_joint_model_of_twins_is_singular_and_of_a_named_pair_is_not():
-    from peachcal.lab.diagnose import joint_information
+    from peachcal.lab.diagnose import SINGULAR_SHARE, UNIDENTIFIABLE_SD, joint_information
 
     diagnosis, _ = _diagnose(creep_test({**PAPER, "k_inst": 6000.0}, model="kv-instant",
                                         seed=1))
     joint = _twin(diagnosis, ["baseline-offset"])["joint"]
     assert joint["model"] == "kv-instant+offset"
-    assert not joint["identifiable"] and joint["weakest_sd"] > 1e3
-    assert "k_inst" in joint["weakest"]  # the spring trades for the offset
+    # exactly dependent columns: the verdict holds with a margin of 1e3 below the
+    # threshold (round-off and the finite differences put them near 1e-10 on any CPU)
+    assert joint["identifiability"] == "singular" and not joint["identifiable"]
+    assert joint["singular_share"] < SINGULAR_SHARE / 1e3
+    assert joint["weakest_sd"] is None and joint["weakest_sd_reason"].startswith("singular:")
+    assert {"k_inst", "x0"} <= set(joint["weakest"])  # the spring trades for the offset
     test = creep_test(BURGERS, model="burgers4", baseline=60.0, recovery=300.0,
                       declare_step=False, seed=0)
     diagnosis, fit = _diagnose(test)
     assert diagnosis["effects"] == BOTH
     info = joint_information(fit, diagnosis["noise"])
-    assert info["identifiable"] and info["weakest_sd"] < 0.1
+    # identified with margins of 1e3 on both thresholds
+    assert info["identifiability"] == "identified"
+    assert info["weakest_sd"] < UNIDENTIFIABLE_SD / 1e3
+    assert info["singular_share"] > SINGULAR_SHARE * 1e3
 
 
 def test_the_projected_start_finds_two_retardation_times():

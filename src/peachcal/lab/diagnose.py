@@ -50,7 +50,7 @@ from peachcal.lab.noise import ar1_log_det, estimate_noise, prewhiten
 
 __all__ = ["CANDIDATES", "COINCIDENT_SHARE", "EFFECTS", "FRICTION_EFFECTS", "MAX_COMBINED",
            "MIN_BIC_GAIN", "NOT_MATERIAL", "SECOND_LOAD_LEVEL", "SEPARATE_BY",
-           "UNIDENTIFIABLE_SD",
+           "SINGULAR_SHARE", "UNIDENTIFIABLE_SD",
            "combined_model", "common_noise", "diagnose_creep", "diagnose_friction",
            "diagnose_load_levels",
            "joint_information", "one_load_level", "scored_bic"]
@@ -197,6 +197,16 @@ def scored_bic(fit, noise):
 #: of a stiffness, damping or rise time (1 = a factor e), the offset and the drift in
 #: units of the whole response (1 = the whole response)
 UNIDENTIFIABLE_SD = 1.0
+#: the joint model is singular when the smallest singular value of its Jacobian, columns
+#: scaled to unit length, is below this: its columns are then dependent to within what a
+#: finite-difference Jacobian can tell. The columns are accurate to ~1e-10 of their
+#: length (central differences at :data:`_STEP`: truncation ~ step^2, round-off ~
+#: eps / step), so an exactly dependent pair lands near 1e-10 on any machine, four
+#: orders below this; a pair the data tell apart, however loosely, lies above it. The
+#: old rule (1 / sqrt of the smallest eigenvalue of J^T J) read round-off of the squared
+#: matrix, ~ sqrt(eps) of the largest singular value, and gave 746 on one CPU and more
+#: than 1e3 on another for the same exactly dependent pair
+SINGULAR_SHARE = 1e-6
 #: relative step of the finite-difference Jacobian (in log parameters)
 _STEP = 1e-5
 #: the terms the fit adds by itself (the onset): nuisances, left out of the joint model
@@ -209,13 +219,24 @@ def joint_information(fit, noise):
     The Fisher information of the fitted curve x(theta) in scaled parameters (log of
     each positive parameter; offset and drift per the whole response) under the
     ``noise`` (white, or OU / AR(1): the Jacobian's columns prewhitened), I = J^T J /
-    sigma^2. Its smallest eigenvalue is the weakest combination of the parameters; the
-    model is singular on this protocol when that combination's sd 1/sqrt(lambda_min)
-    exceeds :data:`UNIDENTIFIABLE_SD` (e.g. offset and instantaneous spring under a
-    declared step: the same constant column, lambda_min = 0). The onset time is left
-    out (a nuisance of the load timing). Returns ``{"model", "identifiable",
-    "weakest_sd", "weakest"}``, ``weakest`` the parameters loading on that combination
-    (|component| >= 0.3 of the unit eigenvector).
+    sigma^2, through the singular values of J (not the eigenvalues of J^T J, whose
+    smallest is round-off of the largest when the columns are dependent). Three
+    verdicts (``identifiability``):
+
+    - ``"singular"``: J's columns, scaled to unit length, are dependent to within the
+      Jacobian's accuracy (smallest singular value below :data:`SINGULAR_SHARE`; e.g.
+      offset and instantaneous spring under a declared step, the same constant
+      column): ``weakest_sd`` null with the reason;
+    - ``"weak"``: not singular, but the weakest combination's sd 1/s_min exceeds
+      :data:`UNIDENTIFIABLE_SD`: the test holds it only loosely;
+    - ``"identified"``: that sd is at most :data:`UNIDENTIFIABLE_SD`.
+
+    The onset time is left out (a nuisance of the load timing). Returns ``{"model",
+    "identifiable" (True only when identified), "identifiability", "weakest_sd",
+    "weakest", "singular_share"}``, ``weakest`` the parameters that trade (|component|
+    >= 0.3 of the weakest singular vector of the unit columns), ``singular_share``
+    the smallest singular value of the unit-column Jacobian (the margin to
+    :data:`SINGULAR_SHARE`).
     """
     model, test, extras = fit.model, fit.test, fit.extras
     p = {name: par.value for name, par in fit.parameters.items()}
@@ -239,19 +260,26 @@ def joint_information(fit, noise):
     phi = noise["phi"] if noise is not None and noise["model"] == "ar1" else 0.0
     sigma = (noise or {}).get("sigma") or fit.statistics["rmse"]
     jacobian = np.column_stack([prewhiten(c, test.t, phi) for c in columns]) / sigma
-    values, vectors = np.linalg.eigh(jacobian.T @ jacobian)
-    weakest = {n: float(v) for n, v in zip(names, vectors[:, 0], strict=True) if abs(v) >= 0.3}
-    if values[0] > 0:
-        sd = {"weakest_sd": float(1 / np.sqrt(values[0]))}
-    else:  # the sd is infinite: written as null, with the reason (docs/formats.md)
+    lengths = np.linalg.norm(jacobian, axis=0)
+    unit = jacobian / np.where(lengths > 0, lengths, 1.0)
+    # which parameters trade: the weakest direction of the unit columns (of J itself it
+    # would lean on the column that moves the curve least per unit of its parameter)
+    _, shares, vt = np.linalg.svd(unit, full_matrices=False)
+    share = float(shares[-1]) if np.all(lengths > 0) else 0.0
+    weakest = {n: float(v) for n, v in zip(names, vt[-1], strict=True) if abs(v) >= 0.3}
+    values = np.linalg.svd(jacobian, compute_uv=False)
+    if share < SINGULAR_SHARE:  # the sd is round-off: written as null, with the reason
+        verdict = "singular"
         sd = {"weakest_sd": None, "weakest_sd" + REASON_SUFFIX: (
-            f"singular: the Fisher information's smallest eigenvalue is {values[0]:.3g} "
-            f"(zero to round-off), so {' and '.join(weakest) or 'a combination'} cannot be "
-            "told apart on this test")}
-    return {"model": _chain_name(fit, skip=_AUTOMATIC),
-            "identifiable": bool(sd["weakest_sd"] is not None
-                                 and sd["weakest_sd"] <= UNIDENTIFIABLE_SD),
-            **sd, "weakest": weakest}
+            f"singular: the Jacobian's columns are dependent to within its accuracy "
+            f"(smallest singular value {share:.3g} of the unit columns, under "
+            f"{SINGULAR_SHARE:g}), so {' and '.join(weakest) or 'a combination'} cannot "
+            "be told apart on this test")}
+    else:
+        sd = {"weakest_sd": float(1 / values[-1])}
+        verdict = "identified" if sd["weakest_sd"] <= UNIDENTIFIABLE_SD else "weak"
+    return {"model": _chain_name(fit, skip=_AUTOMATIC), "identifiable": verdict == "identified",
+            "identifiability": verdict, **sd, "weakest": weakest, "singular_share": share}
 
 
 def diagnose_creep(test, base=None):
