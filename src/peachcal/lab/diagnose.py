@@ -325,9 +325,13 @@ def diagnose_creep(test, base=None):
     diagnosis["noise"] = None if noise is None else {
         key: noise[key] for key in ("model", "phi", "tau_s", "sigma", "from")}
     good = sorted((k for k, c in counts.items() if c), key=bic.get)
-    if not good:
-        diagnosis["effects"] = [UNEXPLAINED]
-        return diagnosis, base
+    partial = not good
+    if partial:  # nothing whitens: what removes the dominant share of the residual
+        good = sorted(_dominant(test, fits, bic, diagnosis["combinations"]), key=bic.get)
+        if not good:
+            diagnosis["effects"] = [UNEXPLAINED]
+            diagnosis["remaining"] = _remaining(test, base, base)
+            return diagnosis, _uncontradicted(test, fits, bic, [frozenset()], diagnosis)
     best = fits[good[0]]
     sd = best.statistics["rmse"]
     coincident, close = [], []
@@ -364,7 +368,146 @@ def diagnose_creep(test, base=None):
     diagnosis["after"] = {"model": _chain_name(chosen),
                           "rmse": chosen.statistics["rmse"], "bic": chosen.statistics["bic"]}
     diagnosis["added_parameters"] = _added_parameters(chosen, base)
-    return diagnosis, chosen
+    if partial:
+        diagnosis["remaining"] = _remaining(test, base, chosen)
+    return diagnosis, _uncontradicted(test, fits, bic, [named], diagnosis)
+
+
+def _too_slow(fit, test):
+    """The retardation times of ``fit`` longer than the test's time under load: a rise
+    the test never saw the end of (on a curve that ends in a straight line, flow or a
+    spectrum the model lacks), ``{name: value [s]}``."""
+    return {name: p.value for name, p in fit.parameters.items()
+            if name in catalogue.PARAMETERS and catalogue.PARAMETERS[name].kind == "time"
+            and p.value > test.load_duration}
+
+
+def _uncontradicted(test, fits, bic, keys, diagnosis):
+    """The fit the diagnosis keeps (``--model auto``): that of ``keys[0]``, unless one of
+    its retardation times is longer than the test (its own check contradicts it); then
+    the best explanation by BIC, among the converged ones that gained
+    :data:`MIN_BIC_GAIN`, whose times all lie within the test, recorded in
+    ``diagnosis["kept"]`` with the reason."""
+    fit = fits[keys[0]]
+    slow = _too_slow(fit, test)
+    if not slow:
+        return fit
+    others = sorted((k for k, f in fits.items() if k and f.converged
+                     and bic[frozenset()] - bic[k] >= MIN_BIC_GAIN and not _too_slow(f, test)),
+                    key=bic.get)
+    if not others:
+        return fit
+    kept = fits[others[0]]
+    times = ", ".join(f"{name} = {value:.3g} s" for name, value in slow.items())
+    diagnosis["kept"] = {"model": _chain_name(kept), "effects": _order(others[0]), "reason": (
+        f"{_chain_name(fit)} has {times}, longer than the {test.load_duration:.3g} s under "
+        f"load: a rise the test never saw end; kept {_chain_name(kept)}, the best "
+        "explanation whose times lie within the test")}
+    diagnosis["after"] = {"model": _chain_name(kept), "rmse": kept.statistics["rmse"],
+                          "bic": kept.statistics["bic"]}
+    return kept
+
+
+#: an explanation that leaves a structured residual is still named when it removes at
+#: least this share of the plain fit's residual sum of squares (the noise counted as
+#: unremoved, so the share of the structure it removes is larger), ...
+DOMINANT_SHARE = 0.5
+#: ... and does so consistently: in every part of the curve (the baseline, the two
+#: halves of the loaded samples, the recovery) that holds at least this share of the
+#: plain fit's residual sum of squares, it removes at least half its overall share
+SEGMENT_WEIGHT = 0.1
+
+
+def curve_parts(test):
+    """The parts of a curve an explanation must improve consistently: ``{name: mask}``
+    over the samples (baseline, early and late halves of the loaded samples by sample
+    count, which on log-spaced times is log time, recovery), the empty ones left out."""
+    loaded = np.flatnonzero(test.loaded)
+    half = np.zeros(len(test.t), dtype=bool)
+    half[loaded[: loaded.size // 2]] = True
+    parts = {"baseline": test.baseline, "loaded, early": half,
+             "loaded, late": test.loaded & ~half, "recovery": test.recovery}
+    return {name: mask for name, mask in parts.items() if np.any(mask)}
+
+
+def removed_shares(test, base, fit):
+    """(overall share of ``base``'s residual sum of squares that ``fit`` removes, {part
+    of the curve: share removed there, for the parts holding at least
+    :data:`SEGMENT_WEIGHT` of it})."""
+    rss = float(base.residual @ base.residual)
+    if not rss > 0:
+        return 0.0, {}
+    overall = 1.0 - float(fit.residual @ fit.residual) / rss
+    shares = {}
+    for name, mask in curve_parts(test).items():
+        here = float(base.residual[mask] @ base.residual[mask])
+        if here >= SEGMENT_WEIGHT * rss:
+            shares[name] = 1.0 - float(fit.residual[mask] @ fit.residual[mask]) / here
+    return overall, shares
+
+
+def _dominant(test, fits, bic, combinations_entries):
+    """The explanations that whiten nothing but count by the partial rule: converged,
+    :data:`MIN_BIC_GAIN` over the plain fit (and over their parts, for a combination),
+    removing at least :data:`DOMINANT_SHARE` of its residual consistently
+    (:func:`removed_shares`)."""
+    base = fits[frozenset()]
+    found = []
+    for key, fit in fits.items():
+        if not key or not fit.converged or bic[frozenset()] - bic[key] < MIN_BIC_GAIN:
+            continue
+        if len(key) > 1 and combinations_entries["+".join(_order(key))][
+                "bic_gain_over_parts"] < MIN_BIC_GAIN:
+            continue
+        overall, shares = removed_shares(test, base, fit)
+        if overall >= DOMINANT_SHARE and all(v >= 0.5 * overall for v in shares.values()):
+            found.append(key)
+    return found
+
+
+def _remaining(test, base, chosen):
+    """What the named explanation (``chosen``; the plain fit when nothing is named)
+    leaves: its share of the plain fit's residual sum of squares, the RMS reduction,
+    and, where a broad retardation spectrum (lab/spectrum.py: a Prony series, the modes
+    chosen by BIC, with flow when the explanation has it) reduces it further, that."""
+    overall, _ = removed_shares(test, base, chosen)
+    out = {"share": 1.0 - overall,
+           "rms_reduction": base.statistics["rmse"] / chosen.statistics["rmse"]
+           if chosen.statistics["rmse"] > 0 else None,
+           "description": "structure that no model of the catalogue reduces materially"}
+    spectrum = _spectrum_fit(test, flow="dashpot" in {e.kind for e in chosen.model.parts})
+    if spectrum is None:
+        return out
+    left = float(spectrum.residual @ spectrum.residual) / float(
+        chosen.residual @ chosen.residual)
+    out["spectrum"] = {"model": _chain_name(spectrum), "modes": _modes(spectrum),
+                       "share_left": left, "white": not spectrum.residual_tests["structured"],
+                       "rmse": spectrum.statistics["rmse"], "bic": spectrum.statistics["bic"]}
+    if left <= DOMINANT_SHARE:
+        out["description"] = (f"a broad retardation spectrum: a Prony series of "
+                              f"{_modes(spectrum)} modes leaves {100 * left:.3g} % of it"
+                              + (" (white)" if out["spectrum"]["white"] else ""))
+    return out
+
+
+def _spectrum_fit(test, flow):
+    """The evidence-chosen Prony fit of ``test`` (lab/spectrum.fit_spectrum), or None
+    where it fails or does not converge."""
+    try:
+        from peachcal.lab.spectrum import fit_spectrum
+    except ImportError:
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PeachcalWarning)
+        try:
+            fit = fit_spectrum(test, flow=flow)
+        except (ValueError, ArithmeticError):
+            return None
+    return fit if fit.converged else None
+
+
+def _modes(fit):
+    return sum(1 for e in fit.model.parts if e.kind == "kv")
 
 
 def _combine(test, fits, fit_chain):
