@@ -35,8 +35,9 @@ def _friction_models():
 @options.out("params.yaml to write or merge the 'creep' section into.")
 @options.as_json()
 @options.plot()
+@options.columns()
 @guarded
-def fit_creep_cmd(files, model, out, as_json, plot):
+def fit_creep_cmd(files, model, out, as_json, plot, columns):
     """Fit a creep model to one or several creep-test CSV files."""
     from peachcal.lab.pipeline import fit_creep_files
     from peachcal.report.figures import creep_figure
@@ -44,7 +45,7 @@ def fit_creep_cmd(files, model, out, as_json, plot):
 
     out, plot = check_output(out), check_output(plot, figure=True, option="--plot")
     with progress_bar("file", show=len(files) >= 5, leave=False) as update:
-        fits, sections = fit_creep_files(files, model, progress=update)
+        fits, sections = fit_creep_files(files, model, progress=update, columns=columns)
     write_outputs(out, merged(out, sections), plot, lambda: creep_figure(fits))
     print_result(sections["creep"], as_json=as_json,
                  summary=lambda: creep_summary(sections["creep"]))
@@ -59,15 +60,16 @@ def fit_creep_cmd(files, model, out, as_json, plot):
 @options.out("params.yaml to write or merge the 'friction' section into.")
 @options.as_json()
 @options.plot()
+@options.columns()
 @guarded
-def fit_friction_cmd(files, model, out, as_json, plot):
+def fit_friction_cmd(files, model, out, as_json, plot, columns):
     """Fit the Coulomb friction coefficient to shear-box CSV files (trials pooled)."""
     from peachcal.lab.pipeline import fit_friction_files
     from peachcal.report.figures import friction_figure
     from peachcal.report.summaries import friction_summary
 
     out, plot = check_output(out), check_output(plot, figure=True, option="--plot")
-    fit, doc = fit_friction_files(files, model)
+    fit, doc = fit_friction_files(files, model, columns=columns)
     write_outputs(out, merged(out, {"friction": doc}), plot, lambda: friction_figure(fit))
     print_result(doc, as_json=as_json,
                  summary=lambda: friction_summary(doc))

@@ -1,7 +1,7 @@
 """The options the commands share, defined once: the decorators (``--out``, ``--json``,
 ``--plot``, ``--quiet``, ``--workers``/``--scheduler``, ``--scene``, ``--snapshots``,
-``--settle``, ``--seed``, ``--dt``, ``--resume``, ``--vtk``), a choice whose names come from the
-library when first needed, and the parsing of the comma-separated values."""
+``--settle``, ``--seed``, ``--dt``, ``--resume``, ``--vtk``, ``--columns``), a choice whose
+names come from the library when first needed, and the parsing of the comma-separated values."""
 
 from pathlib import Path
 
@@ -9,8 +9,8 @@ import click
 
 from peachcal.errors import InputError
 
-__all__ = ["LibraryChoice", "as_json", "dt", "files_argument", "given", "names_list", "out",
-           "params_argument", "plot", "quiet", "resume", "scene", "seconds_list", "seed",
+__all__ = ["LibraryChoice", "as_json", "columns", "dt", "files_argument", "given", "names_list",
+           "out", "params_argument", "plot", "quiet", "resume", "scene", "seconds_list", "seed",
            "settle", "snapshots", "vtk", "workers"]
 
 SCENE_HELP = "Scene YAML (default: the shipped data/scenes/pinto2018.yaml)."
@@ -97,6 +97,25 @@ def vtk(help="Also write the fruits and walls at the settled start and every sna
     """--vtk: the box's VTK series (box.vtk); the parameter is the library's ``frames``
     (box.run.simulate), so that a message naming it says --vtk."""
     return click.option("--vtk", "frames", is_flag=True, help=help)
+
+
+def columns(help="Column map for lab exports, PEACHCAL_NAME=HEADER,...: e.g. "
+                 "time_s=Time,strain=Strain (docs/formats.md)."):
+    """--columns: the column map of the input files (lab.columns.parse_column_map), given
+    to the readers as ``columns`` ({peachcal name: header}, None when not given); a bad
+    map is one line and exit status 2 before anything is read."""
+    def parse(ctx, param, value):
+        if not value:
+            return None
+        from peachcal.cli.errors import BadInput
+        from peachcal.lab.columns import parse_column_map
+
+        try:
+            return parse_column_map(value)
+        except InputError as exc:
+            raise BadInput(exc.spelled({"columns": "--columns"})) from None
+
+    return click.option("--columns", callback=parse, metavar="NAME=HEADER,...", help=help)
 
 
 def seconds_list(text, option="--snapshots"):

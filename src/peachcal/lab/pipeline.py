@@ -14,12 +14,12 @@ from peachcal.lab.load import read_creep_csv, read_friction_csv
 __all__ = ["fit_creep_files", "fit_friction_files"]
 
 
-def fit_creep_files(files, model="kv", *, progress=None):
+def fit_creep_files(files, model="kv", *, progress=None, columns=None):
     """(fits, sections) of creep-test CSV ``files``: each read, fitted with ``model`` (a
     name of lab.creep.CREEP_MODELS, or ``auto``) and diagnosed; ``sections``: the
     ``creep`` and ``fruit`` sections of params.yaml. ``progress(done, total)`` is called
-    after each fit."""
-    tests = [read_creep_csv(f) for f in files]
+    after each fit. ``columns``: the column map of every file (lab.load.read_table)."""
+    tests = [read_creep_csv(f, columns) for f in files]
     fits = []
     for test in tests:
         base = fit_creep(test, "kv")
@@ -32,11 +32,12 @@ def fit_creep_files(files, model="kv", *, progress=None):
     return fits, {"creep": creep_document(fits), "fruit": fruit_section(tests)}
 
 
-def fit_friction_files(files, model="coulomb"):
+def fit_friction_files(files, model="coulomb", *, columns=None):
     """(fit, section) of shear-box CSV ``files``, their trials pooled: fitted with
     ``model`` (a name of lab.fit.FRICTION_FIT_MODELS, or ``auto``) and diagnosed;
-    ``section``: the ``friction`` section of params.yaml."""
-    tests = [read_friction_csv(f) for f in files]
+    ``section``: the ``friction`` section of params.yaml; ``columns``: the column map of
+    every file (lab.load.read_table)."""
+    tests = [read_friction_csv(f, columns) for f in files]
     base = fit_friction(tests, "coulomb")
     diagnosis, best = diagnose_friction(tests, base)
     fit = {"auto": best, "coulomb": base}.get(model) or fit_friction(tests, model)
