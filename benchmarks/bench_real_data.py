@@ -128,6 +128,8 @@ def _best_catalogue(test, base_rmse):
 
 
 def _verdict(diagnosis, base):
+    if diagnosis["effects"] and diagnosis["effects"][0].startswith("ERROR"):
+        return diagnosis["effects"][0]
     reason = base.residual_tests.get("reason") or base.residual_tests.get("too_short")
     if base.residual_tests.get("structured") is None:
         return f"too short ({reason})" if reason else "too short to test"
@@ -141,7 +143,11 @@ def run_creep(path):
     start = time.perf_counter()
     test = read_creep_csv(path)
     base = fit_creep(test, "kv")
-    diagnosis, kept = diagnose_creep(test, base)
+    try:
+        diagnosis, kept = diagnose_creep(test, base)
+    except Exception as exc:  # the catalogue is work in progress elsewhere: reported
+        diagnosis = {"effects": [f"ERROR {type(exc).__name__}: {exc}"]}
+        kept = base
     best_name, reduction = _best_catalogue(test, base.statistics["rmse"])
     wall = time.perf_counter() - start
     comparison, ratio = _compare(kept, test)
