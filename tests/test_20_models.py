@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 
 from peachcal.lab.creep import CREEP_MODELS, creep_compliance, creep_response
 from peachcal.lab.fit import FRICTION_FIT_MODELS
+from peachcal.lab.fractional import FRACTIONAL_MODELS
 from peachcal.lab.superposition import kv_history
 from peachcal.lab.synthetic import load_history
 from tests.reference import kv_history_ode
@@ -23,7 +24,9 @@ def test_the_command_line_offers_every_creep_model():
 
 def test_model_names_are_the_interface():
     assert list(CREEP_MODELS) == ["kv", "kv-instant", "burgers", "kv2", "burgers4",
-                                  "kv2-instant", "kv2-flow", "kv2-burgers4"]
+                                  "kv2-instant", "kv2-flow", "kv2-burgers4", "prony",
+                                  "prony-flow", "springpot", "fractional-kv",
+                                  "fractional-maxwell", "fractional-burgers"]
     assert FRICTION_FIT_MODELS == ("coulomb", "offset", "load-dependent")
     assert [p.name for p in CREEP_MODELS["kv2"].parameters] == [
         "k", "b", "k2", "b2", "t_rel", "t_rel2"]
@@ -55,12 +58,15 @@ def test_richer_models_reduce_to_their_parts():
 
 @pytest.mark.parametrize("name", list(CREEP_MODELS))
 def test_history_of_a_step_equals_the_closed_form(name):
-    p = {"k": 1044.0, "b": 38750.0, "k_inst": 6000.0, "b_flow": 4e6, "k2": 2500.0, "b2": 2e5}
+    p = {"k": 1044.0, "b": 38750.0, "k_inst": 6000.0, "b_flow": 4e6, "k2": 2500.0, "b2": 2e5,
+         "c_alpha": 5000.0, "alpha": 0.4, "tau_alpha": 30.0}
     t = np.linspace(0, 300, 3001)
     f = np.full_like(t, 2.5)
     model = CREEP_MODELS[name]
+    # a fractional model's history runs over its discretized spectrum (lab/fractional.py)
+    rtol = 1e-8 if name in FRACTIONAL_MODELS else 1e-10
     np.testing.assert_allclose(creep_response(model, p, t, f, False),
-                               creep_response(model, p, t, f, True), rtol=1e-10, atol=1e-15)
+                               creep_response(model, p, t, f, True), rtol=rtol, atol=1e-15)
 
 
 def test_superposition_matches_an_ode_solve_for_a_ramp_hold_unload():

@@ -24,6 +24,8 @@ from peachcal.lab.catalogue import (
     MODEL_NAMES,
     PARAMETERS,
     PARTS,
+    SPECTRA,
+    SPECTRUM_PARAMETERS,
     TERMS,
     ParameterSpec,
     chain_of,
@@ -107,13 +109,30 @@ def test_every_set_of_elements_is_one_named_chain():
     sets = {frozenset(c) for n in range(len(optional) + 1) for c in combinations(optional, n)}
     chains = [frozenset(chain.elements) for chain in CHAINS.values()]
     assert len(chains) == len(set(chains)) and set(chains) == sets
-    assert MODEL_NAMES == tuple(CHAINS) == tuple(CREEP_MODELS)
+    assert MODEL_NAMES == tuple(CHAINS) + tuple(SPECTRA) == tuple(CREEP_MODELS)
+    assert not set(CHAINS) & set(SPECTRA)
     for chain in CHAINS.values():
         assert chain.name and chain.description
         assert chain_of(chain.elements) == chain.name
 
 
-@pytest.mark.parametrize("name", MODEL_NAMES)
+@pytest.mark.parametrize("name", list(SPECTRA))
+def test_every_spectrum_has_all_its_fields(name):
+    """A broad spectrum: its parameters are the registered model's, each described once,
+    its DEM mapping said, its example a full parameter set of its model."""
+    spectrum = SPECTRA[name]
+    assert spectrum.name == name and spectrum.description and spectrum.dem
+    assert spectrum.kind in ("prony", "fractional")
+    model = CREEP_MODELS[name]
+    assert tuple(p.name for p in model.parameters) == spectrum.parameters
+    assert all(_complete(p) for p in model.parameters)
+    assert set(spectrum.example) >= {p.name for p in model.fitted}
+    assert not set(SPECTRUM_PARAMETERS) & set(PARAMETERS)
+    if spectrum.kind == "prony":
+        assert spectrum.flow == ("b_flow" in spectrum.parameters)
+
+
+@pytest.mark.parametrize("name", list(CHAINS))
 def test_every_chain_seeds_every_parameter_and_maps_to_the_dem(name):
     model = CREEP_MODELS[name]
     assert [e.kind for e in model.parts] == sorted((e.kind for e in model.parts),
@@ -153,7 +172,8 @@ def _tests():
 
 
 @pytest.mark.parametrize("protocol", ["step", "history"])
-@pytest.mark.parametrize("name", MODEL_NAMES)
+@pytest.mark.parametrize("name", [*CHAINS, *(n for n, s in SPECTRA.items()
+                                            if s.kind == "prony")])
 def test_the_projection_columns_give_the_model_curve(name, protocol):
     """At the compliances of the parameters, the projection's design matrix gives the
     model curve, for every chain with every term that applies."""

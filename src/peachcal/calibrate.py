@@ -34,7 +34,7 @@ from peachcal.dem.contact import Material
 from peachcal.dem.run import Simulation
 from peachcal.dem.scene import Scene, Wall
 from peachcal.errors import InputError, PeachcalWarning
-from peachcal.lab.catalogue import CHAINS, PARAMETERS
+from peachcal.lab.catalogue import CHAINS, PARAMETERS, SPECTRA
 from peachcal.lab.creep import CREEP_MODELS, creep_compliance
 from peachcal.lab.documents import now
 from peachcal.params import Specimen, as_params
@@ -164,11 +164,19 @@ class CalibrationResult:
     final_curve: np.ndarray = field(repr=False)
 
 
-def _creep_target(creep):
+def _creep_target(creep, duration):
+    """The chain the DEM matches and its parameters: the fitted model's own, or a broad
+    spectrum's chain over the test's ``duration`` [s] (lab/spectrum.dem_target: a Prony
+    series's two-element chain; a fractional model has none, InputError)."""
+    fitted = {name: q.value for name, q in creep.parameters.items()}
+    if creep.model in SPECTRA:
+        from peachcal.lab.spectrum import dem_target
+
+        return dem_target(creep.model, fitted, duration)
     if creep.model not in DEM_INPUTS:
         raise InputError(f"the DEM has no counterpart of every element of the {creep.model} "
                          "model", key="creep.model")
-    return CREEP_MODELS[creep.model], {name: q.value for name, q in creep.parameters.items()}
+    return CREEP_MODELS[creep.model], fitted
 
 
 def specimen_from_params(params):
@@ -251,7 +259,7 @@ def calibrate_dem(params, *, dt=None, target=TARGET_RMSE_REL, max_evaluations=20
     start = wallclock.perf_counter()
     params = as_params(params)
     specimen, _ = specimen_from_params(params)
-    model, fitted = _creep_target(params.creep)
+    model, fitted = _creep_target(params.creep, specimen.duration)
     dt = specimen.duration / CALIBRATION_STEPS if dt is None else dt
     times = np.linspace(0.0, specimen.duration, N_TIMES + 1)[1:]
     goal = specimen.force * creep_compliance(model, fitted, times)

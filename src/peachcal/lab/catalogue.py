@@ -19,6 +19,20 @@ and the modules that use it walk these tables instead of keeping their own lists
   meanings as docs/formats.md §5 lists them): the elements and terms each adds to the
   plain KV fit, and its size in the diagnosis benchmark's synthetic curves.
 
+- :data:`SPECTRA`: the broad retardation spectra, creep models beyond the chains
+  (lab/spectrum.py fits them, lab/fractional.py computes the fractional ones): the
+  Prony series (``prony``, ``prony-flow``: N Kelvin–Voigt elements in series, N chosen
+  by the evidence) and the fractional models (``springpot``, ``fractional-kv``,
+  ``fractional-maxwell``, ``fractional-burgers``); their names follow the chains' in
+  :data:`MODEL_NAMES`. The i-th mode of a Prony series is the Kelvin–Voigt element
+  :func:`prony_element` (``k``, ``b``, ``t_rel``; ``k2``, ``b2``, ``t_rel2``; then
+  ``k3``, ``b3``, ``t_rel3``, ...), fastest first, as kv2 keeps its second element the
+  slower. DEM mapping: a Prony series of at most two modes is the chain of the same
+  elements (exact); a longer one is mapped onto the two-element chain fitted to its
+  J(t) over the test, with a warning that gives the error; the fractional models
+  have no DEM counterpart (a continuous spectrum; the DEM holds at most two
+  Kelvin–Voigt elements): calibrate-dem refuses them (InputError).
+
 The order of each table is part of the interface: it is the order of the fitted
 parameters (elements by kind: spring, Kelvin–Voigt elements, dashpot), of the model
 names, of the effects in a diagnosis and of the ``separate_by`` sentences when several
@@ -35,8 +49,8 @@ from peachcal import paper
 from peachcal.lab.superposition import kv_history
 
 __all__ = ["BASE", "CHAINS", "EFFECTS", "ELEMENTS", "KINDS", "MODEL_NAMES", "PARAMETERS",
-           "PARTS", "TERMS", "Chain", "Effect", "Element", "ParameterSpec", "Term",
-           "chain_of", "effect_parts"]
+           "PARTS", "SPECTRA", "SPECTRUM_PARAMETERS", "TERMS", "Chain", "Effect", "Element",
+           "ParameterSpec", "Spectrum", "Term", "chain_of", "effect_parts", "prony_element"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -335,8 +349,99 @@ CHAINS = {chain.name: chain for chain in (
           "series", ("instant", "flow", "kv2"), _kv2_with(instant=True, flow=True)),
 )}
 
-#: the creep model names (``fit-creep --model``, ``creep.model`` in params.yaml)
-MODEL_NAMES = tuple(CHAINS)
+
+
+# --- broad spectra ----------------------------------------------------------------------
+
+
+def prony_element(i):
+    """The i-th (i >= 1) Kelvin–Voigt mode of a Prony series: the catalogue's ``kv``
+    (k, b, t_rel) and ``kv2`` (k2, b2, t_rel2) for the first two, then ``kv3`` (k3, b3,
+    t_rel3), ... named the same way (no DEM counterpart of their own)."""
+    if i < 1:
+        raise ValueError(f"a Prony mode is numbered from 1, got {i}")
+    if i <= 2:
+        return ELEMENTS[("kv", "kv2")[i - 1]]
+    return Element(f"kv{i}", "kv", f"Kelvin–Voigt mode {i} of a Prony series",
+                   (ParameterSpec(f"k{i}", "N/m", "stiffness",
+                                  f"Kelvin–Voigt mode {i} of the Prony series (stiffness)"),
+                    ParameterSpec(f"b{i}", "N s/m", "damping",
+                                  f"Kelvin–Voigt mode {i} of the Prony series (damping)")),
+                   time=ParameterSpec(f"t_rel{i}", "s", "time",
+                                      f"retardation time of Prony mode {i}"))
+
+
+#: the parameters of the fractional models (lab/fractional.py)
+SPECTRUM_PARAMETERS = {p.name: p for p in (
+    ParameterSpec("alpha", "1", "exponent", "order of the springpot, 0 < alpha < 1 (0: a "
+                  "spring, 1: a dashpot); the breadth of the spectrum"),
+    ParameterSpec("c_alpha", "N s^alpha/m", "springpot",
+                  "springpot coefficient: F = c_alpha d^alpha x / dt^alpha"),
+    ParameterSpec("tau_alpha", "s", "time", "characteristic time of a fractional element: "
+                  "c_alpha = k tau_alpha^alpha"),
+)}
+
+
+@dataclass(frozen=True, slots=True)
+class Spectrum:
+    """A creep model of a broad retardation spectrum (beyond :data:`CHAINS`).
+
+    kind : ``prony`` (a Prony series, its modes chosen by the evidence) or
+    ``fractional`` (a springpot's continuous spectrum, lab/fractional.py);
+    parameters : the parameter names every fit of it reports (a Prony series adds
+    ``k_inst`` where the evidence keeps a free spring, and its modes' k_i, b_i,
+    t_rel_i); flow : a free dashpot in series; dem : what calibrate-dem maps it onto;
+    example : parameter values of a synthetic curve (lab/synthetic.creep_test), 2.5 N
+    over 300 s.
+    """
+
+    name: str
+    description: str
+    kind: str
+    parameters: tuple
+    flow: bool = False
+    dem: str = ""
+    example: dict = field(default_factory=dict)
+
+
+_PRONY_DEM = ("the chain of the same elements when it has one or two modes (exact); with "
+              "more, the two-element chain fitted to its J(t) over the test (a warning "
+              "gives the error)")
+_NO_DEM = ("none: a continuous spectrum, while the DEM contact holds at most two "
+           "Kelvin–Voigt elements, a spring and a dashpot (fit prony-flow, its discrete "
+           "approximation, and calibrate that)")
+
+SPECTRA = {spectrum.name: spectrum for spectrum in (
+    Spectrum("prony", "Prony series: N Kelvin–Voigt elements in series (and a free spring "
+             "where the evidence keeps one), N chosen by the BIC", "prony",
+             ("k", "b", "t_rel"), dem=_PRONY_DEM,
+             example={"k": 3000.0, "b": 3000.0 * 2.0, "k2": 2500.0, "b2": 2500.0 * 20.0,
+                      "k3": 2000.0, "b3": 2000.0 * 200.0}),
+    Spectrum("prony-flow", "Prony series with a free dashpot in series (viscous flow)",
+             "prony", ("k", "b", "b_flow", "t_rel"), flow=True, dem=_PRONY_DEM,
+             example={"k": 3000.0, "b": 3000.0 * 2.0, "k2": 2500.0, "b2": 2500.0 * 20.0,
+                      "k3": 2000.0, "b3": 2000.0 * 200.0, "b_flow": 3.0e6}),
+    Spectrum("springpot", "springpot (Scott Blair element): J = t^alpha / (c_alpha "
+             "Gamma(1 + alpha))", "fractional", ("c_alpha", "alpha"), dem=_NO_DEM,
+             example={"c_alpha": 5000.0, "alpha": 0.4}),
+    Spectrum("fractional-kv", "fractional Kelvin–Voigt: spring k parallel to a springpot, "
+             "J = (1 - E_alpha(-(t/tau_alpha)^alpha)) / k", "fractional",
+             ("k", "tau_alpha", "alpha"), dem=_NO_DEM,
+             example={"k": 1044.0, "tau_alpha": 40.0, "alpha": 0.5}),
+    Spectrum("fractional-maxwell", "fractional Maxwell: spring k_inst in series with a "
+             "springpot, J = (1 + (t/tau_alpha)^alpha / Gamma(1 + alpha)) / k_inst",
+             "fractional", ("k_inst", "tau_alpha", "alpha"), dem=_NO_DEM,
+             example={"k_inst": 3000.0, "tau_alpha": 20.0, "alpha": 0.3}),
+    Spectrum("fractional-burgers", "fractional Burgers: free spring, fractional "
+             "Kelvin–Voigt and free dashpot in series", "fractional",
+             ("k_inst", "k", "tau_alpha", "alpha", "b_flow"), flow=True, dem=_NO_DEM,
+             example={"k_inst": 5000.0, "k": 1044.0, "tau_alpha": 30.0, "alpha": 0.6,
+                      "b_flow": 3.0e6}),
+)}
+
+#: the creep model names (``fit-creep --model``, ``creep.model`` in params.yaml): the
+#: chains, then the broad spectra
+MODEL_NAMES = tuple(CHAINS) + tuple(SPECTRA)
 
 
 def chain_of(elements):

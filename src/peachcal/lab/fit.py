@@ -17,7 +17,7 @@ import statsmodels.api as sm
 from peachcal.errors import FitError, InputError, PeachcalWarning
 from peachcal.files import REASON_SUFFIX
 from peachcal.lab import noise as _noise
-from peachcal.lab.catalogue import CHAINS, TERMS, chain_of
+from peachcal.lab.catalogue import CHAINS, SPECTRA, TERMS, chain_of
 from peachcal.lab.creep import CREEP_MODELS, creep_response
 from peachcal.lab.projection import linear_terms, load_path, projected_start
 
@@ -198,8 +198,9 @@ def model_curve(model, p, test, extras=()):
 
 def _minimize(model, test, start, extras=(), max_nfev=None):
     params = lmfit.Parameters()
-    for spec in model.fitted:
-        params.add(spec.name, value=start[spec.name], min=0.0)
+    for spec in model.fitted:  # positive; a fractional order within its bounds
+        lo, hi = model.bounds.get(spec.name, (0.0, np.inf))
+        params.add(spec.name, value=start[spec.name], min=lo, max=hi)
     for spec, num, den in model.derived:
         params.add(spec.name, expr=f"{num}/{den}")
     located = []  # the automatic terms fitted: a value at a bound is fixed there
@@ -260,7 +261,9 @@ def fit_creep(test, model="kv", extras=(), locate_onset=True, seeds=True):
         The test, in SI: t [s], x [m], force [N].
     model : str
         The constitutive model, a name of :data:`CREEP_MODELS` (``"kv"``, the paper's
-        Kelvin–Voigt element, by default; ``"burgers"``, ``"kv2"``, ...).
+        Kelvin–Voigt element, by default; ``"burgers"``, ``"kv2"``, ...; a broad
+        spectrum, ``"prony"``, ``"fractional-kv"``, ..., is fitted by
+        lab/spectrum.fit_broad).
     extras : iterable of str
         Extra terms, names of :data:`EXTRA_TERMS` (``"offset"`` x0 [m], ``"drift"``
         [m/s], ``"ramp"``, ``"onset"`` t_on [s]).
@@ -307,6 +310,10 @@ def fit_creep(test, model="kv", extras=(), locate_onset=True, seeds=True):
         extras += tuple(term.name for term in TERMS.values()
                         if term.automatic and term.name not in extras and term.applies(test))
     load_terms = tuple(name for name in extras if TERMS[name].automatic)
+    if model in SPECTRA:  # a broad spectrum: its modes or its order (lab/spectrum.py)
+        from peachcal.lab.spectrum import fit_broad
+
+        return fit_broad(test, model, extras)
     k0, b0 = _kv_guess(test)
     if model == PLAIN and extras == load_terms:
         result = _minimize(spec, test, {"k": k0, "b": b0}, load_terms)

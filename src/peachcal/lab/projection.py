@@ -99,9 +99,10 @@ def _solve(a, y, lower):
     return c / norm, scaled @ c - y
 
 
-def projected_start(model, test, extras, kv):
+def projected_start(model, test, extras, kv, taus=None):
     """Start values of ``model`` (+ ``extras``) for lab/fit._minimize, from the plain KV
-    fit ``kv`` (``{"k", "b", "duration"}``).
+    fit ``kv`` (``{"k", "b", "duration"}``); ``taus``: the retardation times [s] to
+    refine from (a Prony series's, lab/spectrum.py) in place of the coarse grid's.
 
     Returns a dict of every fitted parameter and extra term, or None when the projected
     problem is degenerate (the full fit then starts from its fixed seeds).
@@ -139,15 +140,20 @@ def projected_start(model, test, extras, kv):
 
     grid = np.log(np.geomspace(tau_lo, tau_hi, _GRID))
     load_start = [start for _, start, _, _ in load]
-    if n_kv == 1:
+    if taus is not None:
+        candidates = [np.r_[np.log(np.sort(taus)), load_start]]
+    elif n_kv == 1:
         candidates = [np.r_[g, load_start] for g in grid]
     else:
         candidates = [np.r_[g1, g2, load_start] for i, g1 in enumerate(grid)
                       for g2 in grid[i + 1:]]
     scores = [float(np.sum(projected(z)[1] ** 2)) for z in candidates]
     z0 = candidates[int(np.argmin(scores))]
-    lower = np.r_[np.full(n_kv, grid[0] - 1.0), [lo for _, _, lo, _ in load]]
-    upper = np.r_[np.full(n_kv, grid[-1] + 1.0), [hi for _, _, _, hi in load]]
+    low, high = grid[0] - 1.0, grid[-1] + 1.0
+    if taus is not None:
+        low, high = min(low, float(z0[:n_kv].min()) - 1.0), max(high, float(z0[:n_kv].max()) + 1.0)
+    lower = np.r_[np.full(n_kv, low), [lo for _, _, lo, _ in load]]
+    upper = np.r_[np.full(n_kv, high), [hi for _, _, _, hi in load]]
     refined = least_squares(lambda z: projected(z)[1], np.clip(z0, lower, upper),
                             bounds=(lower, upper), x_scale="jac", max_nfev=200)
     taus, times = unpack(refined.x)

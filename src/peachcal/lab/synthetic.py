@@ -10,8 +10,8 @@ import numpy as np
 from scipy.signal import lfilter
 
 from peachcal import paper
-from peachcal.lab.catalogue import EFFECTS, ELEMENTS, TERMS, chain_of, effect_parts
-from peachcal.lab.creep import CREEP_MODELS, creep_response
+from peachcal.lab.catalogue import EFFECTS, ELEMENTS, SPECTRA, TERMS, chain_of, effect_parts
+from peachcal.lab.creep import creep_response, model_for
 from peachcal.lab.records import CreepTest, FrictionTest
 from peachcal.units import G0
 
@@ -49,7 +49,10 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=pape
                declare_step=None, offset=0.0, drift=0.0, height=paper.SPECIMEN_HEIGHT,
                diameter=paper.SPECIMEN_DIAMETER, source="synthetic.csv", onset=0.0,
                preload=False, phi=0.0):
-    """A synthetic :class:`CreepTest` of ``model`` with parameters ``params``.
+    """A synthetic :class:`CreepTest` of ``model`` (a name of lab.creep.CREEP_MODELS)
+    with parameters ``params`` (default: the paper's KV element; a broad spectrum's
+    catalogue example, lab/catalogue.SPECTRA; a Prony series has as many modes as
+    ``params`` holds, k, b, k2, b2, k3, b3, ..., and a free spring with k_inst).
 
     duration : time under load [s]; rate : sampling rate [Hz]; noise : sd of white
     sensor noise [m]; resolution : sensor quantisation [m] (0: none); ramp : load rise
@@ -69,7 +72,8 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=pape
     phi : lag-1 correlation of the sensor noise, AR(1) of marginal sd ``noise`` (0: white;
     the draws of a seed are then those of white noise alone).
     """
-    params = dict(params or {"k": paper.K, "b": paper.B})
+    params = dict(params or (SPECTRA[model].example if model in SPECTRA
+                             else {"k": paper.K, "b": paper.B}))
     rng = np.random.default_rng(seed)
     dt = 1.0 / rate
     t = np.round(np.arange(-baseline, duration + recovery + dt / 2, dt) / dt) * dt
@@ -77,7 +81,7 @@ def creep_test(params=None, *, model="kv", duration=300.0, rate=10.0, force=pape
     true_force = load_history(t, force, ramp=ramp, unload_at=unload_at)
     if declare_step is None:
         declare_step = baseline == 0 and recovery == 0
-    spec = CREEP_MODELS[model]
+    spec = model_for(model, params)
     if onset != 0.0 or preload:
         true_force = load_history(t - onset, force, ramp=ramp,
                                   unload_at=None if unload_at is None else unload_at - onset)
