@@ -7,6 +7,8 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from peachcal.cli import main
 from peachcal.errors import InputError
@@ -56,6 +58,35 @@ def test_tab_semicolon_and_decimal_comma_files_read_to_the_comma_numbers(write, 
     table = read_table(write("export.csv", SAME_NUMBERS[name]), CREEP)
     assert table.separator == ("\t" if "tab" in name else ";")
     assert table.decimal_comma == ("decimal" in name)
+
+
+@settings(max_examples=40, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(values=st.lists(st.tuples(*[st.floats(allow_nan=False, allow_infinity=False)] * 3),
+                       min_size=1, max_size=6))
+def test_any_numbers_read_the_same_whatever_the_separator(write, values):
+    """Random finite numbers (hypothesis) written as repr with each separator, and with
+    decimal commas where the separator allows, read back to the same floats."""
+    def text(separator, decimal_comma=False):
+        rows = [separator.join(repr(v).replace(".", ",") if decimal_comma else repr(v)
+                               for v in row) for row in values]
+        return separator.join(["time_s", "displacement_m", "force_N"]) + "\n" + "\n".join(
+            rows) + "\n"
+
+    expected = np.array(values, dtype=float)
+    for separator, decimal_comma in [(",", False), (";", False), ("\t", False), (";", True),
+                                     ("\t", True)]:
+        table = read_table(write("r.csv", text(separator, decimal_comma)), CREEP)
+        assert table.separator == separator
+        for i, quantity in enumerate(("time", "displacement", "force")):
+            np.testing.assert_array_equal(table.columns[quantity], expected[:, i])
+
+
+def test_a_separator_at_the_end_of_every_line_makes_no_column(write):
+    table = read_table(write("t.csv", "Time (sec)\tDistance (mm)\t\n0\t0\t\n1\t0,5\t\n"), CREEP)
+    assert set(table.columns) == {"time", "displacement"}
+    with pytest.raises(InputError, match="'time_s displacement_mm' is one field"):
+        read_table(write("s.csv", "time_s displacement_mm\n0 0\n1 1\n"), CREEP)
 
 
 def test_comma_file_keeps_its_separator(write, comma):

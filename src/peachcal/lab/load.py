@@ -285,6 +285,15 @@ def read_table(path, allowed, columns=None):
     # line by line where a quote could run a field over lines (the line numbers hold)
     rows = ([_fields(line, separator) for line in data_lines] if '"' in text else
             list(csv.reader(data_lines, delimiter=separator, skipinitialspace=True)))
+    if len(header) > 1 and header[-1] == "" and rows and all(
+            len(row) == len(header) and not row[-1].strip() for row in rows):
+        # a separator at the end of every line (instruments write one): no column
+        header, rows = header[:-1], [row[:-1] for row in rows]
+    if (len(header) == 1 and len(header[0].split()) > 1 and rows
+            and len(data_lines[0].split()) == len(header[0].split())):
+        raise InputError(f"the header {header[0]!r} is one field: separate the fields by "
+                         "commas, semicolons or tabs (spaces do not separate them)",
+                         file=path, row=header_index + 1)
     # decimal commas: a comma inside a field of a semicolon or tab separated line
     decimal_comma = separator != "," and any(
         "," in line for line, row in zip(data_lines, rows, strict=True)
