@@ -332,3 +332,10 @@ def test_a_column_the_map_left_out_is_named_when_its_quantity_is_missing(write):
     assert "missing column 'normal_force' (with a unit suffix, e.g. normal_force_N)" in str(
         info.value)
     assert "left out 'Normal (N)'" in str(info.value)
+
+
+def test_a_field_over_the_csv_limit_is_one_input_error(write):
+    path = write("long.csv", "# force_N: 2.5\ntime_s,displacement_mm\n0,0\n1," + "1" * 200_000)
+    with pytest.raises(InputError) as info:
+        read_creep_csv(path)
+    assert info.value.row == 4 and "field larger than field limit" in str(info.value)

@@ -1,5 +1,10 @@
 """Readers: one lab CSV file (with ``# key: value`` metadata) -> one record in SI.
 
+A file's fields are separated by commas, semicolons or tabs (told from its header and
+first row), its numbers may have decimal commas in a semicolon or tab separated file,
+and an instrument's header with its unit in brackets, or any header through the column
+map, reads as a peachcal column (lab.columns).
+
 The file formats are in docs/formats.md. Every problem is an :class:`InputError` that
 names the file, the line (1-based, as an editor shows it) and the column or key.
 """
@@ -86,8 +91,21 @@ _DECIMAL_COMMA = re.compile(r"[+-]?(?:\d+,\d*|,\d+)(?:[eE][+-]?\d+)?")
 def _fields(line, separator):
     try:
         return next(csv.reader([line], delimiter=separator, skipinitialspace=True), [])
-    except csv.Error:  # pragma: no cover - csv's non-strict mode takes any one line
+    except csv.Error:  # a field over csv's size limit: one field, refused by its caller
         return [line]
+
+
+def _rows(text, lines, separator, path, first_line):
+    """The fields of each of ``lines``; line by line where a quote could run a field
+    over lines (so that the line numbers hold)."""
+    if '"' in text:
+        return [_fields(line, separator) for line in lines]
+    reader = csv.reader(lines, delimiter=separator, skipinitialspace=True)
+    try:
+        return list(reader)
+    except csv.Error as exc:
+        raise InputError(f"cannot split the line: {exc}", file=path,
+                         row=first_line + reader.line_num - 1) from None
 
 
 def _separator(header, first_row):
@@ -282,9 +300,7 @@ def read_table(path, allowed, columns=None):
     data_lines = lines[header_index + 1:]
     separator = _separator(lines[header_index], data_lines[0] if data_lines else None)
     header = [name.strip() for name in _fields(lines[header_index], separator)]
-    # line by line where a quote could run a field over lines (the line numbers hold)
-    rows = ([_fields(line, separator) for line in data_lines] if '"' in text else
-            list(csv.reader(data_lines, delimiter=separator, skipinitialspace=True)))
+    rows = _rows(text, data_lines, separator, path, header_index + 2)
     if len(header) > 1 and header[-1] == "" and rows and all(
             len(row) == len(header) and not row[-1].strip() for row in rows):
         # a separator at the end of every line (instruments write one): no column
