@@ -29,7 +29,8 @@ __all__ = ["SECTIONS", "DemSection", "Params", "Quantity", "as_params", "input_e
            "load_params", "merge_params", "parse_params", "validate_params"]
 
 #: top-level sections of params.yaml, in the order they are written
-SECTIONS = ("peachcal", "fruit", "creep", "friction", "dem", "calibration", "scene")
+SECTIONS = ("peachcal", "fruit", "creep", "relaxation", "friction", "dem", "calibration",
+            "scene")
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -119,6 +120,29 @@ class CreepSection(CreepEntry):
         return self.specimens if self.specimens else [self]
 
 
+#: the models of fit-relaxation (lab/relaxation.py's RELAXATION_MODELS; "mixed": a
+#: population whose specimens differ)
+RELAXATION_MODELS = ("maxwell", "maxwell2", "prony", "peleg", "mixed")
+
+
+class RelaxationSection(_Document):
+    """fit-relaxation's document (docs/relaxation.md): one specimen, or several with
+    their population; each parameter a Quantity (the stiffnesses and times of a Prony
+    series, or Peleg's F0, k1, k2), the rest (hold, diagnosis, creep_equivalent) kept."""
+
+    model: str
+    parameters: dict[str, Quantity]
+    specimens: list[dict[str, Any]] | None = None
+
+    @field_validator("model")
+    @classmethod
+    def _known_model(cls, model):
+        if model not in RELAXATION_MODELS:
+            raise ValueError(f"unknown relaxation model {model!r}: expected one of "
+                             f"{', '.join(RELAXATION_MODELS)}")
+        return model
+
+
 class FrictionParameters(_Document):
     mu: NonNegativeQuantity
     offset_N: Quantity | None = None
@@ -174,6 +198,7 @@ class Params(_Document):
     peachcal: dict[str, Any] | None = None
     fruit: FruitSection | None = None
     creep: CreepSection | None = None
+    relaxation: RelaxationSection | None = None
     friction: FrictionSection | None = None
     dem: DemSection | None = None
     calibration: dict[str, Any] | None = None

@@ -24,6 +24,7 @@ from peachcal.cli.box import (
 )
 from peachcal.cli.demo import demo_cmd
 from peachcal.cli.lab import calibrate_dem_cmd, fit_creep_cmd, fit_friction_cmd
+from peachcal.cli.relaxation import fit_relaxation_cmd
 
 __all__ = ["main"]
 
@@ -37,6 +38,7 @@ def main(verbose):
                         format="peachcal: %(message)s", stream=sys.stderr)
 
 
-for _command in (fit_creep_cmd, fit_friction_cmd, calibrate_dem_cmd, simulate_box_cmd,
+for _command in (fit_creep_cmd, fit_friction_cmd, fit_relaxation_cmd, calibrate_dem_cmd,
+                 simulate_box_cmd,
                  ensemble_cmd, sensitivity_cmd, validate_cmd, close_loop_cmd, demo_cmd):
     main.add_command(_command)
