@@ -270,3 +270,16 @@ def test_cli_bad_file_exits_2(tmp_path):
     assert result.exit_code == 2
     assert "no displacement" in result.output and "Traceback" not in result.output
     assert result.stdout == ""
+
+
+def test_cli_reads_an_instrument_export_with_a_column_map(tmp_path):
+    """Semicolons, decimal commas and instrument headers, mapped by --columns."""
+    test = relaxation_test(PEACH_SLS, seed=12)
+    rows = "\n".join(f"{a:.2f};{f:.5f}".replace(".", ",") for a, f in
+                     zip(test.t, test.force, strict=True))
+    path = _write(tmp_path, "# displacement_mm: 1\nZeit;Kraft\n" + rows, "export.txt")
+    result = CliRunner().invoke(main, ["fit-relaxation", str(path), "--json",
+                                       "--columns", "time_s=Zeit,force_N=Kraft"])
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["parameters"]["k_e"]["value"] == pytest.approx(
+        775.0, rel=0.02)

@@ -85,14 +85,6 @@ def _figure(fits):
     return fig
 
 
-def _columns_option(command):
-    """--columns (the column map of lab exports) where the shared options have it."""
-    option = getattr(options, "columns", None)
-    if option is not None:
-        return option()(command)
-    return click.option("--columns", default=None, hidden=True)(command)
-
-
 @click.command("fit-relaxation")
 @options.files_argument()
 @click.option("--model", default="maxwell", show_default=True,
@@ -105,7 +97,7 @@ def _columns_option(command):
              "measured creep section, its creep equivalent) into.")
 @options.as_json()
 @options.plot()
-@_columns_option
+@options.columns()
 @guarded
 def fit_relaxation_cmd(files, model, out, as_json, plot, columns):
     """Fit a relaxation model to stress-relaxation CSV files."""
