@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from peachcal.cli import main
-from peachcal.errors import InputError
+from peachcal.errors import InputError, PeachcalWarning
 from peachcal.lab.creep import CREEP_MODELS, creep_response
 from peachcal.lab.fit import fit_creep
 from peachcal.lab.records import CreepTest
@@ -283,3 +283,39 @@ def test_cli_reads_an_instrument_export_with_a_column_map(tmp_path):
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["parameters"]["k_e"]["value"] == pytest.approx(
         775.0, rel=0.02)
+
+
+def test_several_files_give_a_population_and_calibrate_dem_runs_from_it(tmp_path):
+    """Two specimens: the population of the relaxation fits, and the creep section of
+    their creep equivalents, which calibrate-dem reads like a creep fit's."""
+    from peachcal.calibrate import calibrate_dem
+
+    files = []
+    for i, truth in enumerate((PEACH_SLS, {"k_e": 700.0, "k_1": 2300.0, "tau_1": 11.0})):
+        files.append(tmp_path / f"R{i}.csv")
+        write_relaxation_csv(relaxation_test(truth, seed=30 + i, sample_id=f"R{i}"), files[-1])
+    out = tmp_path / "params.yaml"
+    result = CliRunner().invoke(main, ["fit-relaxation", *map(str, files), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    params = load_params(out)
+    relaxation, creep = params["relaxation"], params["creep"]
+    assert relaxation["population"]["n_specimens"] == 2
+    assert relaxation["parameters"]["k_e"]["value"] == pytest.approx(737.5, rel=0.01)
+    assert creep["source"] == "relaxation" and len(creep["specimens"]) == 2
+    with pytest.warns(PeachcalWarning, match="calibrate-dem assumes"):  # the density
+        calibration = calibrate_dem(params)
+    assert calibration.model == "kv-instant" and calibration.converged
+
+
+def test_params_schema_checks_the_relaxation_section(tmp_path):
+    from peachcal.params import parse_params
+
+    doc = {"relaxation": {"model": "burgers", "parameters": {}}}
+    with pytest.raises(InputError, match="unknown relaxation model") as info:
+        parse_params(doc)
+    assert info.value.key == "relaxation.model"
+    doc = {"relaxation": {"model": "maxwell", "parameters": {"k_e": {"value": "1",
+                                                                    "unit": "N/m"}}}}
+    with pytest.raises(InputError) as info:
+        parse_params(doc)
+    assert info.value.key == "relaxation.parameters.k_e.value"
