@@ -222,6 +222,8 @@ def test_reader_error_names_a_bad_row(tmp_path):
     ("# displacement_mm: 1\ntime_s,force_N,displacement_mm\n",
      ROWS.replace("\n", ",1\n") + ",1", "keep one"),
     ("time_s\n", "\n".join(str(i) for i in range(20)), "force"),
+    ("# displacement_mm: 1\ntime_s,force_N\n", ROWS.replace(",3.", ",-3.").replace(",2.", ",-2."),
+     "compression"),
 ])
 def test_reader_errors(tmp_path, header, rows, message):
     with pytest.raises(InputError, match=message):

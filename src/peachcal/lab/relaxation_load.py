@@ -103,8 +103,9 @@ def read_relaxation_csv(path, columns=None):
     InputError
         The file cannot be read, a column is missing, unknown or not a finite number,
         the displacement is given both ways or not at all, the held displacement is
-        not positive, a displacement is negative, time goes back or repeats, a held
-        test has negative times, or there are fewer than 12 rows.
+        not positive, a displacement is negative, the force is not positive (median),
+        time goes back or repeats, a held test has negative times, or there are fewer
+        than 12 rows.
     """
     if columns is not None and "columns" in inspect.signature(read_table).parameters:
         table = read_table(path, QUANTITIES, columns=columns)
@@ -143,6 +144,10 @@ def read_relaxation_csv(path, columns=None):
                              key=table.raw_names["time"])
         d = np.full_like(t, d0)
         held = True
+    if not np.median(force) > 0:
+        raise InputError("the force must be positive in compression (its median is "
+                         f"{np.median(force):g} N): flip the sign of a tension-positive "
+                         "load cell", file=table.path, key=table.raw_names["force"])
     step = np.diff(t)
     if np.any(step <= 0):
         i = int(np.flatnonzero(step <= 0)[0]) + 1
