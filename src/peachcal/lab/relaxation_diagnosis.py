@@ -17,7 +17,7 @@ from peachcal.errors import PeachcalWarning
 from peachcal.files import REASON_SUFFIX
 from peachcal.lab.documents import provenance
 from peachcal.lab.fit import population_summary
-from peachcal.lab.relaxation import MAX_ARMS, fit_relaxation, read_relaxation_csv
+from peachcal.lab.relaxation import fit_relaxation, read_relaxation_csv
 from peachcal.lab.relaxation_creep import creep_equivalent
 
 __all__ = ["BIC_MARGIN", "RELAXATION_EFFECTS", "diagnose_relaxation",
@@ -230,20 +230,16 @@ def creep_section(doc):
 
 def fit_relaxation_files(files, model="maxwell", columns=None):
     """(fits, sections) of relaxation CSV ``files``: each read, fitted with ``model`` (a
-    name of lab.relaxation.RELAXATION_MODELS or ``auto``), its SLS fit diagnosed
-    (``auto`` keeps the diagnosed fit when it names a mode); ``sections``:
+    name of lab.relaxation.RELAXATION_MODELS or ``auto``: the Prony series BIC
+    prefers), its SLS fit diagnosed whatever the model; ``sections``:
     ``{"relaxation": document}``."""
     tests = [read_relaxation_csv(f, columns) for f in files]
     fits = []
     for test in tests:
         base = fit_relaxation(test, "maxwell")
-        diagnosis, best = diagnose_relaxation(test, base)
+        diagnosis, _ = diagnose_relaxation(test, base)
         if model == "maxwell":
             fit = base
-        elif model == "auto":
-            fit = fit_relaxation(test, "auto")
-            if fit.n_arms > MAX_ARMS:
-                fit = best
         else:
             fit = fit_relaxation(test, model)
         fit.diagnosis = diagnosis
