@@ -3,11 +3,12 @@ commands. A command parses its options, calls one library function (with the ren
 hooks of report.files and a progress bar where it has them), writes through
 cli.outputs and peachcal.files, and prints the summary of report.summaries on stderr.
 
-``lab``, ``box`` and ``demo`` hold the commands; ``options`` the options they share;
-``errors`` the guard that turns a peachcal error into one line and exit status 2;
-``outputs`` the checks and atomic writes of --out and --plot; ``progress`` the progress
-bar. Each command imports what it runs when it runs, so ``peachcal --help`` loads no
-numerical library. Nothing is written unless the whole command succeeds."""
+``lab``, ``relaxation``, ``box`` and ``demo`` hold the commands; ``options`` the
+options they share; ``errors`` the guard that turns a peachcal error into one line
+and exit status 2; ``outputs`` the checks and atomic writes of --out and --plot;
+``progress`` the progress bar. Each command imports what it runs when it runs, so
+``peachcal --help`` loads no numerical library. Nothing is written unless the whole
+command succeeds."""
 
 import logging
 import sys
