@@ -30,6 +30,16 @@ RUNS = {"sine": ("scene_sine.yaml", ["--settle", "3", "--snapshots", "1.5,3", "-
 VOLATILE = {"wall_time_s", "settle_wall_time_s", "run_wall_time_s", "peachcal_version",
             "scene_file"}
 RTOL = 1e-5
+#: below this share of a field's largest magnitude a value is round-off (a spin that is
+#: zero by symmetry, 3e-11 rad/s beside 0.087): compiled for another CPU it differs in
+#: every digit (measured: NUMBA_CPU_NAME=sandybridge against the host's znver), so an
+#: array is compared to within ROUND_OFF of its scale, 300x what was measured
+ROUND_OFF = 1e-7
+
+
+def _atol(golden):
+    """The absolute tolerance of an array: ROUND_OFF of its largest magnitude."""
+    return max(1e-12, ROUND_OFF * float(np.max(np.abs(golden), initial=0.0)))
 
 
 def simulate(name, out):
@@ -70,7 +80,7 @@ def _same_frame(a, b, where):
     for column in a.columns:
         x, y = a[column].to_numpy(), b[column].to_numpy()
         if a[column].dtype.kind == "f":
-            np.testing.assert_allclose(x, y, rtol=RTOL, atol=1e-12, err_msg=f"{where}:{column}")
+            np.testing.assert_allclose(x, y, rtol=RTOL, atol=_atol(x), err_msg=f"{where}:{column}")
         else:
             assert (x == y).all(), f"{where}:{column}"
 
@@ -96,8 +106,8 @@ def assert_same_run(golden, new):
                 for key in x.files:
                     if key != "meta":
                         assert x[key].shape == y[key].shape and x[key].dtype == y[key].dtype
-                        np.testing.assert_allclose(x[key], y[key], rtol=RTOL, atol=1e-12,
-                                                   err_msg=f"{name}:{key}")
+                        np.testing.assert_allclose(x[key], y[key], rtol=RTOL,
+                                                   atol=_atol(x[key]), err_msg=f"{name}:{key}")
         else:
             raise AssertionError(f"no comparison for {name}")
     for name in figures:
