@@ -103,8 +103,18 @@ def _compare(fit, test):
         ratio = j / value
         return f"J {j:.3g}/{value:.3g} = {ratio:.3f} ({tag})", ratio
     if eta is not None:
-        return f"eta_flow {eta:.3g} (no source value)", None
+        slope = _terminal_slope_viscosity(test)
+        return f"eta_flow {eta:.3g}/{slope:.3g} = {eta / slope:.3f} (data slope)", None
     return "-", None
+
+
+def _terminal_slope_viscosity(test):
+    """sigma0 over the strain rate of the last decade of time [Pa s]: the terminal
+    viscosity the curve itself shows where the source publishes none (a lower bound
+    when the curve has not reached steady flow)."""
+    tail = test.t >= test.t[-1] / 10
+    rate = np.polyfit(test.t[tail], test.x[tail], 1)[0]  # [m/s]
+    return float(np.max(test.force)) / rate * _geometry(test)
 
 
 #: catalogue models fit_creep refused (name -> the error), reported once at the end
