@@ -52,6 +52,9 @@ def test_prony_recovers_a_seeded_three_mode_curve():
     fit = _quiet(fit_spectrum, test, flow=False)
     assert fit.model.name == "prony" and fit.converged
     assert len(fit.model.kv_pairs) == 3 and fit.model.instant is None  # BIC's choice
+    assert fit.statistics["modes"] == 3
+    bic = fit.statistics["bic_by_modes"]
+    assert min(bic, key=bic.get) == "3" and {"1", "2", "4"} <= set(bic)
     for (k, tau), (k_true, tau_true) in zip(_modes(fit), _truth_modes(truth), strict=True):
         assert k == pytest.approx(k_true, rel=0.03) and tau == pytest.approx(tau_true, rel=0.03)
     assert not fit.residual_tests["structured"]
@@ -74,6 +77,25 @@ def test_the_evidence_keeps_a_free_spring_and_two_modes_where_the_curve_has_them
     fit = _quiet(fit_spectrum, test)
     assert len(fit.model.kv_pairs) == 2 and fit.model.instant == "k_inst"
     assert fit.parameters["k_inst"].value == pytest.approx(4000.0, rel=0.05)
+
+
+def test_a_prony_series_with_flow_fits_a_power_law_creep_to_the_noise():
+    """A broad spectrum (a fractional Burgers body, alpha = 0.35, over 600 s): the
+    two-element chain leaves structure ~10x the noise; the evidence-chosen Prony series
+    with flow, and the fractional model itself, fit it to the noise."""
+    truth = {"k_inst": 8000.0, "k": 1044.0, "tau_alpha": 30.0, "alpha": 0.35,
+             "b_flow": 6.0e6}
+    test = creep_test(truth, model="fractional-burgers", seed=11, rate=2.0, duration=600.0,
+                      noise=1e-6)
+    chain = _quiet(fit_creep, test, "kv2-burgers4")
+    prony = _quiet(fit_spectrum, test, flow=True)
+    fractional = _quiet(fit_fractional, test, "burgers")
+    assert chain.residual_tests["structured"] and chain.statistics["rmse"] > 5e-6
+    for fit in (prony, fractional):
+        assert fit.converged and not fit.residual_tests["structured"]
+        assert fit.statistics["rmse"] < 1.05e-6
+    assert prony.statistics["modes"] >= 4 and prony.model.instant == "k_inst"
+    assert fractional.parameters["alpha"].value == pytest.approx(0.35, rel=0.02)
 
 
 def _ml_talbot(alpha, x):

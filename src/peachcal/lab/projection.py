@@ -79,19 +79,25 @@ def _columns(model, test, extras, taus, times):
     return np.column_stack(columns), lower
 
 
-def _solve(a, y, lower):
+def _solve(a, y, lower, reduced=False):
     """Bounded linear least squares on unit-norm columns: (coefficients, residual).
 
     A small ridge (:data:`RIDGE` on the unit-norm columns) keeps the solution finite
     where two columns coincide on the protocol (a flow dashpot and a drift under a
     declared step: F t and t): the unregularised solver splits such a pair into two
-    huge opposite coefficients, whose cancellation the full fit then loses."""
+    huge opposite coefficients, whose cancellation the full fit then loses.
+    ``reduced``: solve the same problem on its m x m triangular factor (QR of the
+    augmented matrix; the same minimum, in O(n m^2) once instead of the bounded
+    solver's iterations over n rows: lab/spectrum.py's searches over long curves)."""
     norm = np.linalg.norm(a, axis=0)
     norm[norm == 0] = 1.0
     scaled = a / norm
     m = scaled.shape[1]
     augmented = np.vstack([scaled, RIDGE * np.linalg.norm(y) * np.eye(m)])
     target = np.r_[y, np.zeros(m)]
+    if reduced:
+        q, r = np.linalg.qr(augmented)
+        augmented, target = r, q.T @ target
     if np.all(np.isinf(lower)):
         c = np.linalg.lstsq(augmented, target, rcond=None)[0]
     else:

@@ -10,11 +10,13 @@ Prony series (``prony``, ``prony-flow``):
 
 [m/N], the free spring kept where the evidence keeps it, the dashpot in ``prony-flow``;
 the modes (k, b; k2, b2; k3, b3; ... [N/m], [N s/m], t_rel_i = b_i/k_i [s]) fastest
-first. N runs from 1 to one per decade of retardation times the test holds (from half
-a sample interval to the time under load), plus one, at most :data:`MAX_MODES` and a
-quarter of the samples; N and the free spring are those of the least BIC
-(n ln(RSS/n) + p ln n, lmfit's and lab/fit.py's convention), the search stopping two
-modes past the best.
+first. N runs from 1 to :data:`MODES_PER_DECADE` (2) per decade of retardation times
+the test holds (from half a sample interval to the time under load), plus one, at most
+:data:`MAX_MODES` (12) and a quarter of the samples; N and the free spring are those of
+the least BIC (n ln(RSS/n) + p ln n, lmfit's and lab/fit.py's convention), the search
+stopping two modes past the best. Two per decade: one per decade leaves a structured
+residual on a smooth power-law spectrum sampled to 1e-6 m (6000 samples, 4 decades:
+rmse 1.16x the noise with 5 modes); the BIC stops far sooner on a narrow one.
 
 How, and why. By variable projection (lab/projection.py): for given retardation times
 the compliances are the bounded linear least-squares solution (compliances >= 0), so
@@ -64,16 +66,18 @@ from peachcal.lab.projection import (
     _solve,
     linear_terms,
     load_path,
-    projected_start,
 )
 
-__all__ = ["FRACTIONAL_KINDS", "GRID_PER_DECADE", "MAX_MODES", "dem_target", "fit_broad",
-           "fit_fractional", "fit_spectrum", "prony_search"]
+__all__ = ["FRACTIONAL_KINDS", "GRID_PER_DECADE", "MAX_MODES", "MODES_PER_DECADE",
+           "SEARCH_EVALUATIONS", "dem_target", "fit_broad", "fit_fractional", "fit_spectrum",
+           "prony_search"]
 
-#: the most Prony modes a fit tries
-MAX_MODES = 8
+#: the most Prony modes a fit tries, and per decade of retardation times the test holds
+MAX_MODES, MODES_PER_DECADE = 12, 2
 #: points per decade of the grid a new mode is picked from
 GRID_PER_DECADE = 6
+#: evaluations of the projected residual when refining the N log-times
+SEARCH_EVALUATIONS = 40
 #: the fractional models by the short kind :func:`fit_fractional` takes, or their names
 FRACTIONAL_KINDS = {"springpot": "springpot", "kv": "fractional-kv",
                     "maxwell": "fractional-maxwell", "burgers": "fractional-burgers"}
@@ -158,10 +162,23 @@ class _Projection:
                       if term.load is not None and term.name in extras and term.applies(test)}
         self.linear = linear_terms(extras)
         self.n = test.t.size
+        self.scale = float(np.sqrt(np.mean(self.y ** 2))) or 1.0  # [m]
         # the parameters of the load times and linear terms, for the BIC
         self.n_extra = len(self.linear) + sum(
             1 for term in TERMS.values() if term.load is not None and term.name in extras
             and term.applies(test) and not (term.held and term.held(_NoSpring, test)))
+
+    def zero_residual(self, a, c, n_compliance):
+        """The residual at a declared step's zero sample (lab/fit.model_curve's rule:
+        on the side of the jump the sample lies nearer), as an array of 0 or 1 values:
+        a chain without a free spring pays for a jump recorded there."""
+        if self.test.zero_sample is None:
+            return np.empty(0)
+        row = a[self.test.zero_sample]
+        level = float(row[n_compliance:] @ c[n_compliance:])
+        jump = float(row[:n_compliance] @ c[:n_compliance])
+        y0 = float(self.test.x[self.test.zero_sample])
+        return np.array([min(y0 - level, y0 - level - jump, key=abs)])
 
     def bic(self, rss, n_params):
         return information_criteria(rss, self.n, n_params + self.n_extra)[1]
@@ -182,12 +199,15 @@ def _tau_range(test):
 
 def prony_search(test, flow=False, extras=(), max_modes=None):
     """The projected Prony fits of N = 1, 2, ... modes, with and without a free spring:
-    ``[(bic, instant, log retardation times), ...]`` in the order tried (the module's
-    docstring says how)."""
+    ``[(bic, instant, log retardation times, projected coefficients), ...]`` in the
+    order tried (the module's docstring says how). A series with a mode of no
+    compliance, or two modes at one time, is no better than the one before: not
+    listed, and counted towards the stop."""
     problem = _Projection(test, extras)
     tau_lo, tau_hi = _tau_range(test)
     decades = np.log10(tau_hi / tau_lo)
-    n_max = min(int(np.ceil(decades)) + 1, MAX_MODES, max(1, (problem.n - 10) // 4))
+    n_max = min(int(np.ceil(MODES_PER_DECADE * decades)) + 1, MAX_MODES,
+                max(1, (problem.n - 10) // 4))
     if max_modes is not None:
         n_max = min(n_max, int(max_modes))
     grid = np.log(np.geomspace(tau_lo, tau_hi, int(np.ceil(decades * GRID_PER_DECADE)) + 1))
@@ -200,16 +220,23 @@ def prony_search(test, flow=False, extras=(), max_modes=None):
 
             def projected(z, model=model):
                 a, bounds = _columns(model, test, extras, np.sort(np.exp(z)), problem.times)
-                return _solve(a[problem.rows], problem.y, bounds)[1]
+                c, residual = _solve(a[problem.rows], problem.y, bounds, reduced=True)
+                return c, np.r_[residual, problem.zero_residual(a, c, len(model.parts))]
 
-            scores = [float(np.sum(projected(np.r_[log_taus, g]) ** 2)) for g in grid]
+            scores = [float(np.sum(projected(np.r_[log_taus, g])[1] ** 2)) for g in grid]
             z0 = np.clip(np.r_[log_taus, grid[int(np.argmin(scores))]], lower, upper)
-            refined = least_squares(projected, z0, bounds=(lower, upper), max_nfev=50 * n_modes)
+            # the residual over the data's scale: least_squares' tolerances are absolute
+            refined = least_squares(lambda z, f=projected: f(z)[1] / problem.scale, z0,
+                                    bounds=(lower, upper), max_nfev=SEARCH_EVALUATIONS)
             log_taus = np.sort(refined.x)
-            rss = float(np.sum(refined.fun ** 2))
-            bic = problem.bic(rss, 2 * n_modes + instant + flow)
-            tried.append((bic, instant, log_taus))
-            if bic < best:
+            c, residual = projected(log_taus)
+            kv = c[int(instant):int(instant) + n_modes]
+            degenerate = (np.any(kv <= 1e-6 * np.sum(kv))
+                          or np.any(np.diff(log_taus) < 0.05))
+            bic = problem.bic(float(residual @ residual), 2 * n_modes + instant + flow)
+            if not degenerate:
+                tried.append((bic, instant, log_taus, c))
+            if bic < best and not degenerate:
                 best, worse = bic, 0
             else:
                 worse += 1
@@ -218,21 +245,47 @@ def prony_search(test, flow=False, extras=(), max_modes=None):
     return tried
 
 
+def _prony_start(model, test, extras, log_taus, c):
+    """Start values of the Prony series ``model`` from its projected solution: each
+    element's parameters from its compliance (a dashpot's floored at a flow of 1e-6 of
+    the series's compliance over the test), the linear terms' values, the load times at
+    their starts."""
+    problem = _Projection(test, extras)
+    c = list(c)
+    taus = iter(np.exp(log_taus))
+    start = {}
+    n_parts = len(model.parts)
+    total = float(np.sum(c[:n_parts]))
+    for element in model.parts:
+        floor = 1e-6 * total / (test.load_duration if element.kind == "dashpot" else 1.0)
+        start.update(element.from_compliance(
+            c.pop(0), next(taus) if element.kind == "kv" else None, floor,
+            test.load_duration))
+    for term in problem.linear:
+        start[term.parameter.name] = float(c.pop(0))
+    start.update(problem.times)
+    return start
+
+
 def _fit_prony(test, flow, extras):
-    _, instant, log_taus = min(prony_search(test, flow, extras), key=lambda r: r[0])
+    tried = prony_search(test, flow, extras)
+    if not tried:
+        raise InputError("no Prony series fits this test (every mode degenerate)",
+                         file=test.source)
+    _, instant, log_taus, c = min(tried, key=lambda r: r[0])
     model = prony_model(log_taus.size, instant, flow)
-    k0, _ = _kv_guess(test)
-    start = projected_start(model, test, extras, {"k": k0, "duration": test.load_duration},
-                            taus=np.exp(log_taus))
-    if start is None:
-        raise InputError(f"the Prony series of {log_taus.size} modes is degenerate on this "
-                         "test", file=test.source)
+    start = _prony_start(model, test, extras, log_taus, c)
     tries = [_minimize(model, test, start, extras, max_nfev=POLISH_EVALUATIONS)]
     if not tries[0].success:
         tries.append(_minimize(model, test, start, extras))
     result = min(tries, key=lambda r: (not r.success, r.chisqr))
     result = _in_order(model, test, result, extras)
-    return _creep_report(test, model, result, extras)
+    fit = _creep_report(test, model, result, extras)
+    # the evidence: the modes chosen, and the BIC of each projected series tried
+    fit.statistics["modes"] = int(log_taus.size)
+    fit.statistics["bic_by_modes"] = {f"{z.size}{'+k_inst' if i else ''}": float(b)
+                                      for b, i, z, _ in tried}
+    return fit
 
 
 # --- fractional models ------------------------------------------------------------------
@@ -275,7 +328,7 @@ def _fractional_start(name, test, extras):
         n_c = len(columns)
         a = np.column_stack(columns + linear_columns)
         lower = np.r_[np.zeros(n_c), np.full(len(linear_columns), -np.inf)]
-        return _solve(a[problem.rows], problem.y, lower)
+        return _solve(a[problem.rows], problem.y, lower, reduced=True)
 
     alphas = np.linspace(0.1, 0.9, 9)
     taus = np.log(np.geomspace(tau_lo, 10 * tau_hi, 10))
@@ -285,7 +338,8 @@ def _fractional_start(name, test, extras):
     z0 = candidates[int(np.argmin(scores))]
     lo = np.r_[[taus[0] - 2.0] if with_tau else [], ALPHA_BOUNDS[0]]
     hi = np.r_[[taus[-1] + 2.0] if with_tau else [], ALPHA_BOUNDS[1]]
-    z = least_squares(lambda v: solve(v)[1], z0, bounds=(lo, hi), max_nfev=200).x
+    z = least_squares(lambda v: solve(v)[1] / problem.scale, z0, bounds=(lo, hi),
+                      max_nfev=200).x
     c, _ = solve(z)
     k0, _ = _kv_guess(test)
     absent = ABSENT / k0
