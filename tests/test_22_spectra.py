@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from peachcal.calibrate import _creep_target, calibrate_dem
+from peachcal.calibrate import _creep_target, calibrate_dem, dem_sections
 from peachcal.cli import main
 from peachcal.errors import InputError, PeachcalWarning
 from peachcal.lab.catalogue import SPECTRA
@@ -20,7 +20,13 @@ from peachcal.lab.creep import CREEP_MODELS, creep_compliance, creep_response, m
 from peachcal.lab.documents import creep_document
 from peachcal.lab.fit import fit_creep
 from peachcal.lab.fractional import FRACTIONAL_MODELS, mittag_leffler
-from peachcal.lab.spectrum import dem_target, fit_fractional, fit_spectrum
+from peachcal.lab.spectrum import (
+    FRACTIONAL_DEM_CHAINS,
+    dem_approximation,
+    dem_target,
+    fit_fractional,
+    fit_spectrum,
+)
 from peachcal.lab.synthetic import creep_test, write_creep_csv
 from peachcal.params import as_params
 
@@ -229,8 +235,32 @@ def test_dem_mapping_of_a_prony_series():
     assert error < 0.01
 
 
-def test_a_fractional_model_has_no_dem_counterpart():
-    doc, _ = _document("fractional-kv", SPECTRA["fractional-kv"].example)
-    with pytest.raises(InputError, match="no DEM counterpart") as info:
-        _quiet(calibrate_dem, doc)
-    assert info.value.key == "creep.model"
+@pytest.mark.parametrize("name", ["fractional-kv", "springpot"])
+def test_a_fractional_model_maps_onto_a_fitted_two_element_chain(name):
+    truth = SPECTRA[name].example
+    doc, _ = _document(name, truth)
+    with pytest.warns(PeachcalWarning, match=r"continuous spectrum\) is mapped onto"):
+        chain, p = _creep_target(as_params(doc).creep, 300.0)
+    assert chain.name == FRACTIONAL_DEM_CHAINS[name]
+    t = np.linspace(0.0, 300.0, 201)[1:]
+    fitted = {n: q["value"] for n, q in doc["creep"]["parameters"].items()}
+    j = creep_compliance(CREEP_MODELS[name], fitted, t)
+    error = np.abs(creep_compliance(chain, p, t) - j) / j[-1]
+    # the error of two KV elements and a spring (and a dashpot) over 2.3 decades
+    assert np.sqrt(np.mean(error ** 2)) < 0.005 and error.max() < 0.04
+    mapping = dem_approximation(name, fitted, 300.0)
+    assert not mapping["exact"] and mapping["rmse_rel"] == pytest.approx(
+        np.sqrt(np.mean(error ** 2)), rel=1e-6)
+
+
+def test_a_prony_series_through_calibrate_dem():
+    """A DEM run end to end: a three-mode series with flow onto kv2-flow, the dem
+    section saying what it approximates, without standard errors."""
+    truth = {name: 2 * value for name, value in SPECTRA["prony-flow"].example.items()}
+    doc, _ = _document("prony-flow", truth)
+    result = _quiet(calibrate_dem, doc)
+    assert result.model == "kv2-flow" and result.converged
+    dem = _quiet(dem_sections, result, doc)["dem"]
+    assert dem["approximates"]["model"] == "prony-flow"
+    assert dem["approximates"]["rmse_rel"] < 0.01
+    assert dem["kn"]["stderr"] is None and "correlations" not in dem

@@ -334,9 +334,12 @@ def dem_sections(result, params):
     dict
         ``{"dem": ..., "calibration": ...}``: each DEM input with its value, standard
         error and unit (kn [N/m], cn [N s/m], ...), mu [1] (the friction fit's, else the
-        paper's), ks [N/m] and cs [N s/m] (zero), dt [s] and the density [kg/m^3]; the
-        calibration's iterations, runs, errors, specimen (force_N, duration_s,
-        height_m, diameter_m, sphere_radius_m), wall time [s] and provenance.
+        paper's), ks [N/m] and cs [N s/m] (zero), dt [s] and the density [kg/m^3]
+        (``approximates`` where the chain approximates a broad spectrum: its model,
+        duration_s and the error of J, rmse_rel and max_rel; the inputs then have no
+        standard errors); the calibration's iterations, runs, errors, specimen
+        (force_N, duration_s, height_m, diameter_m, sphere_radius_m), wall time [s]
+        and provenance.
 
     Raises
     ------
@@ -346,12 +349,25 @@ def dem_sections(result, params):
     p = as_params(params)
     creep = p.creep.parameters
     dem = {"model": result.model, "representation": REPRESENTATION}
+    approximate = False
+    if p.creep.model in SPECTRA:  # a broad spectrum's chain (lab/spectrum.py)
+        from peachcal.lab.spectrum import dem_approximation
+
+        duration = float(result.times[-1])
+        mapping = dem_approximation(p.creep.model, {n: q.value for n, q in creep.items()},
+                                    duration)
+        approximate = not mapping["exact"]
+        if approximate:  # the chain fitted to the model's J(t): no standard errors
+            dem["approximates"] = {"model": p.creep.model, "duration_s": duration,
+                                   "rmse_rel": mapping["rmse_rel"],
+                                   "max_rel": mapping["max_rel"]}
     for name, value in result.inputs.items():
-        source = creep[DEM_INPUTS[result.model][name]]
+        source = None if approximate else creep[DEM_INPUTS[result.model][name]]
         ratio = value / result.initial_inputs[name]
-        stderr = None if source.stderr is None else source.stderr * ratio
+        stderr = None if source is None or source.stderr is None else source.stderr * ratio
         dem[name] = {"value": value, "stderr": stderr, "unit": UNITS[name]}
-    correlations = _input_correlations(params, p, result.model, list(result.inputs))
+    correlations = {} if approximate else _input_correlations(params, p, result.model,
+                                                              list(result.inputs))
     if correlations:
         dem["correlations"] = correlations
     friction = p.friction.parameters.mu if p.friction else None

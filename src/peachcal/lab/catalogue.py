@@ -27,11 +27,11 @@ and the modules that use it walk these tables instead of keeping their own lists
   :data:`MODEL_NAMES`. The i-th mode of a Prony series is the Kelvin–Voigt element
   :func:`prony_element` (``k``, ``b``, ``t_rel``; ``k2``, ``b2``, ``t_rel2``; then
   ``k3``, ``b3``, ``t_rel3``, ...), fastest first, as kv2 keeps its second element the
-  slower. DEM mapping: a Prony series of at most two modes is the chain of the same
-  elements (exact); a longer one is mapped onto the two-element chain fitted to its
-  J(t) over the test, with a warning that gives the error; the fractional models
-  have no DEM counterpart (a continuous spectrum; the DEM holds at most two
-  Kelvin–Voigt elements): calibrate-dem refuses them (InputError).
+  slower. DEM mapping (lab/spectrum.dem_approximation): a Prony series of at most two
+  modes is the chain of the same elements (exact); a longer one, and a fractional
+  model (a continuous spectrum), is mapped onto a two-element chain fitted to its J(t)
+  over the test (the DEM holds at most two Kelvin–Voigt elements), with a warning
+  and the dem section's ``approximates`` giving the error.
 
 The order of each table is part of the interface: it is the order of the fitted
 parameters (elements by kind: spring, Kelvin–Voigt elements, dashpot), of the model
@@ -407,9 +407,10 @@ class Spectrum:
 _PRONY_DEM = ("the chain of the same elements when it has one or two modes (exact); with "
               "more, the two-element chain fitted to its J(t) over the test (a warning "
               "gives the error)")
-_NO_DEM = ("none: a continuous spectrum, while the DEM contact holds at most two "
-           "Kelvin–Voigt elements, a spring and a dashpot (fit prony-flow, its discrete "
-           "approximation, and calibrate that)")
+_FRACTIONAL_DEM = ("no exact counterpart (a continuous spectrum; the DEM contact holds at "
+                   "most two Kelvin–Voigt elements, a spring and a dashpot): the two-element "
+                   "chain fitted to its J(t) over the test (a warning and the dem section's "
+                   "'approximates' give the error)")
 
 SPECTRA = {spectrum.name: spectrum for spectrum in (
     Spectrum("prony", "Prony series: N Kelvin–Voigt elements in series (and a free spring "
@@ -422,19 +423,19 @@ SPECTRA = {spectrum.name: spectrum for spectrum in (
              example={"k": 3000.0, "b": 3000.0 * 2.0, "k2": 2500.0, "b2": 2500.0 * 20.0,
                       "k3": 2000.0, "b3": 2000.0 * 200.0, "b_flow": 3.0e6}),
     Spectrum("springpot", "springpot (Scott Blair element): J = t^alpha / (c_alpha "
-             "Gamma(1 + alpha))", "fractional", ("c_alpha", "alpha"), dem=_NO_DEM,
+             "Gamma(1 + alpha))", "fractional", ("c_alpha", "alpha"), dem=_FRACTIONAL_DEM,
              example={"c_alpha": 5000.0, "alpha": 0.4}),
     Spectrum("fractional-kv", "fractional Kelvin–Voigt: spring k parallel to a springpot, "
              "J = (1 - E_alpha(-(t/tau_alpha)^alpha)) / k", "fractional",
-             ("k", "tau_alpha", "alpha"), dem=_NO_DEM,
+             ("k", "tau_alpha", "alpha"), dem=_FRACTIONAL_DEM,
              example={"k": 1044.0, "tau_alpha": 40.0, "alpha": 0.5}),
     Spectrum("fractional-maxwell", "fractional Maxwell: spring k_inst in series with a "
              "springpot, J = (1 + (t/tau_alpha)^alpha / Gamma(1 + alpha)) / k_inst",
-             "fractional", ("k_inst", "tau_alpha", "alpha"), dem=_NO_DEM,
+             "fractional", ("k_inst", "tau_alpha", "alpha"), dem=_FRACTIONAL_DEM,
              example={"k_inst": 3000.0, "tau_alpha": 20.0, "alpha": 0.3}),
     Spectrum("fractional-burgers", "fractional Burgers: free spring, fractional "
              "Kelvin–Voigt and free dashpot in series", "fractional",
-             ("k_inst", "k", "tau_alpha", "alpha", "b_flow"), flow=True, dem=_NO_DEM,
+             ("k_inst", "k", "tau_alpha", "alpha", "b_flow"), flow=True, dem=_FRACTIONAL_DEM,
              example={"k_inst": 5000.0, "k": 1044.0, "tau_alpha": 30.0, "alpha": 0.6,
                       "b_flow": 3.0e6}),
 )}

@@ -49,8 +49,9 @@ discretization is within 2e-8 of J for 0.1 <= alpha <= 0.95 and 2e-7 at 0.98
 transform :math:`s^{\alpha-1}/(s^\alpha + 1)` and the series); the step response of a
 springpot alone is its closed form.
 
-DEM mapping: none (lab/catalogue.SPECTRA's ``dem``): the DEM contact holds at most two
-Kelvin–Voigt elements, a spring and a dashpot, and a springpot spreads over every decade.
+DEM mapping: no exact one (the DEM contact holds at most two Kelvin–Voigt elements, a
+spring and a dashpot, and a springpot spreads over every decade): calibrate-dem takes
+the two-element chain fitted to J(t) over the test (lab/spectrum.dem_approximation).
 """
 
 from dataclasses import dataclass, field

@@ -37,9 +37,15 @@ For the diagnosis (lab/diagnose.py): :func:`fit_spectrum` (the evidence-chosen P
 fit) and :func:`fit_fractional`, stable names, both through lab/fit.fit_creep.
 
 DEM mapping (calibrate-dem, :func:`dem_target`): a Prony series of one or two modes is
-the chain of the same elements; one of more modes is mapped onto that two-element chain
-fitted to its J(t) over the test (the warning gives the error); a fractional model has
-no DEM counterpart (InputError).
+the chain of the same elements; one of three or more is mapped onto that two-element chain
+fitted to its J(t) over the test, a fractional model onto the two-element chain of
+:data:`FRACTIONAL_DEM_CHAINS` fitted so (a warning, and the dem section's
+``approximates``, give the error). Measured over a 300 s test (200 times), of J at the
+end: the catalogue's fractional KV example (k = 1044 N/m, tau_alpha = 40 s, alpha =
+0.5) onto kv2-instant 0.41 % RMS, 2.9 % at most (at the first time; with a dashpot too
+0.20 % and 1.2 %, but a solid's bounded creep would then flow without end in a longer
+simulation); the springpot, fractional Maxwell and Burgers examples onto
+kv2-burgers4 0.10-0.14 % RMS, under 0.9 %.
 """
 
 import warnings
@@ -68,9 +74,9 @@ from peachcal.lab.projection import (
     load_path,
 )
 
-__all__ = ["FRACTIONAL_KINDS", "GRID_PER_DECADE", "MAX_MODES", "MODES_PER_DECADE",
-           "SEARCH_EVALUATIONS", "dem_target", "fit_broad", "fit_fractional", "fit_spectrum",
-           "prony_search"]
+__all__ = ["FRACTIONAL_DEM_CHAINS", "FRACTIONAL_KINDS", "GRID_PER_DECADE", "MAX_MODES",
+           "MODES_PER_DECADE", "SEARCH_EVALUATIONS", "dem_approximation", "dem_target",
+           "fit_broad", "fit_fractional", "fit_spectrum", "prony_search"]
 
 #: the most Prony modes a fit tries, and per decade of retardation times the test holds
 MAX_MODES, MODES_PER_DECADE = 12, 2
@@ -376,62 +382,98 @@ def _fit_fractional(test, name, extras):
 
 # --- the DEM mapping --------------------------------------------------------------------
 
+#: the chain a fractional model is mapped onto: a solid (bounded compliance) onto a free
+#: spring and two KV elements, a fluid (a springpot alone in series) with a dashpot too
+FRACTIONAL_DEM_CHAINS = {"springpot": "kv2-burgers4", "fractional-kv": "kv2-instant",
+                         "fractional-maxwell": "kv2-burgers4",
+                         "fractional-burgers": "kv2-burgers4"}
+
+
+def _dem_chain(model_name, parameters):
+    """(the DEM chain's model, exact): the chain a broad spectrum maps onto."""
+    if SPECTRA[model_name].kind != "prony":
+        return CREEP_MODELS[FRACTIONAL_DEM_CHAINS[model_name]], False
+    series = model_for(model_name, parameters)
+    n_modes = len(series.kv_pairs)
+    parts = [name for name, there in (("instant", series.instant is not None),
+                                      ("kv2", n_modes >= 2),
+                                      ("flow", SPECTRA[model_name].flow)) if there]
+    return CREEP_MODELS[chain_of(parts)], n_modes <= 2
+
+
+def _chain_fit(chain, goal, times):
+    """The parameters of ``chain`` (a free spring or not, two KV elements, a dashpot or
+    not) whose J(t) matches ``goal`` [m/N] at ``times`` [s], by variable projection over
+    the two log retardation times (a grid of pairs, then least_squares), the
+    compliances >= 0 solved; and the residual over the goal's last value."""
+    grid = np.log(np.geomspace(times[0] / 2, 10 * times[-1], 13))
+
+    def solve(z):
+        taus = np.sort(np.exp(z))
+        columns = ([np.ones_like(times)] if chain.instant else []) + [
+            -np.expm1(-times / tau) for tau in taus] + ([times] if chain.flow else [])
+        a = np.column_stack(columns)
+        c, residual = _solve(a, goal, np.zeros(a.shape[1]), reduced=True)
+        return c, residual / goal[-1]
+
+    pairs = [np.array([g1, g2]) for i, g1 in enumerate(grid) for g2 in grid[i + 1:]]
+    z0 = min(pairs, key=lambda z: float(np.sum(solve(z)[1] ** 2)))
+    z = np.sort(least_squares(lambda v: solve(v)[1], z0,
+                              bounds=(grid[0] - 2.0, grid[-1] + 2.0)).x)
+    c, residual = solve(z)
+    c = np.maximum(c, 1e-6 * np.sum(c))  # an element the curve lacks: a stiff one
+    taus = iter(np.exp(z))
+    p, c = {}, list(c)
+    for element in chain.parts:  # spring, kv (the faster), kv2 (the slower), dashpot
+        p.update(element.from_compliance(c.pop(0), next(taus) if element.kind == "kv"
+                                         else None, 0.0, 1.0))
+    return p, residual
+
+
+def dem_approximation(model_name, parameters, duration, times=None):
+    """How calibrate-dem maps the broad spectrum ``model_name`` with ``parameters``
+    (``{name: value}``, SI) over a test of ``duration`` [s] onto a DEM chain.
+
+    Returns
+    -------
+    dict
+        ``model`` (the chain's name), ``parameters`` (its, SI), ``exact`` (a Prony
+        series of one or two modes: the chain of the same elements) and, when not
+        exact, ``rmse_rel`` and ``max_rel``: the error of the chain's J(t) against
+        the model's at ``times`` [s] (default 200 over the test), over its last value.
+    """
+    chain, exact = _dem_chain(model_name, parameters)
+    if exact:
+        return {"model": chain.name, "exact": True,
+                "parameters": {spec.name: float(parameters[spec.name])
+                               for spec in chain.fitted}}
+    times = np.linspace(0.0, duration, 201)[1:] if times is None else np.asarray(times)
+    goal = creep_compliance(model_for(model_name, parameters), parameters, times)
+    p, residual = _chain_fit(chain, goal, times)
+    return {"model": chain.name, "exact": False, "parameters": p,
+            "rmse_rel": float(np.sqrt(np.mean(residual ** 2))),
+            "max_rel": float(np.max(np.abs(residual)))}
+
 
 def dem_target(model_name, parameters, duration, times=None):
     """The DEM chain (a lab.creep.CreepModel of lab/catalogue.CHAINS) and its parameters
     that calibrate-dem matches for the broad spectrum ``model_name`` with ``parameters``
-    (``{name: value}``, SI) over a test of ``duration`` [s] (``times``: where J is
-    compared, default 200 times over it).
-
-    A Prony series of one or two modes: the chain of the same elements, exactly. Of
-    more: that chain with two Kelvin–Voigt elements fitted to the series's J(t) over
-    the test (least squares on the log parameters from the series's two slowest modes),
-    with a PeachcalWarning giving the relative RMSE of the two-element J against the
-    series's, over its final value.
-
-    Raises
-    ------
-    InputError
-        ``model_name`` is a fractional model (no DEM counterpart: a continuous
-        spectrum, the DEM contact holds at most two Kelvin–Voigt elements).
+    over a test of ``duration`` [s] (:func:`dem_approximation`): a Prony series of one
+    or two modes, the chain of the same elements, exactly; of more, that chain with two
+    Kelvin–Voigt elements fitted to the series's J(t) over the test; a fractional model
+    (a continuous spectrum), the chain of :data:`FRACTIONAL_DEM_CHAINS` fitted so. Where
+    not exact, a PeachcalWarning gives the error (the DEM contact holds at most two
+    Kelvin–Voigt elements, a spring and a dashpot).
     """
-    spectrum = SPECTRA[model_name]
-    if spectrum.kind != "prony":
-        raise InputError(f"the {model_name} model has no DEM counterpart: {spectrum.dem}",
-                         key="creep.model")
-    series = model_for(model_name, parameters)
-    n_modes = len(series.kv_pairs)
-    instant = series.instant is not None
-    chain = CREEP_MODELS[chain_of(
-        [name for name, there in (("instant", instant), ("kv2", n_modes >= 2),
-                                  ("flow", spectrum.flow)) if there])]
-    p = {spec.name: float(parameters[spec.name]) for spec in chain.fitted}
-    if n_modes <= 2:
-        return chain, p
-    times = np.linspace(0.0, duration, 201)[1:] if times is None else np.asarray(times)
-    goal = creep_compliance(series, parameters, times)
-    # from the slowest two modes (the DEM's KV pairs), their compliance the series's
-    kvs = sorted(series.kv_pairs, key=lambda kb: parameters[kb[1]] / parameters[kb[0]])
-    fast = [kb for kb in kvs[:-1]]
-    slow = kvs[-1]
-    k_fast = 1.0 / sum(1.0 / parameters[k] for k, _ in fast)
-    tau_fast = float(np.exp(np.mean([np.log(parameters[b] / parameters[k]) for k, b in fast])))
-    p.update({"k": k_fast, "b": k_fast * tau_fast, "k2": parameters[slow[0]],
-              "b2": parameters[slow[1]]})
-    names = [spec.name for spec in chain.fitted]
-    scale = float(goal[-1])
-
-    def residual(z):
-        q = dict(zip(names, np.exp(z), strict=True))
-        return (creep_compliance(chain, q, times) - goal) / scale
-
-    fit = least_squares(residual, np.log([p[n] for n in names]), method="trf")
-    p = {n: float(v) for n, v in zip(names, np.exp(fit.x), strict=True)}
-    if p["b"] / p["k"] > p["b2"] / p["k2"]:  # the second element the slower
-        p["k"], p["b"], p["k2"], p["b2"] = p["k2"], p["b2"], p["k"], p["b"]
-    error = float(np.sqrt(np.mean(fit.fun ** 2)))
-    warnings.warn(f"the DEM holds at most two Kelvin–Voigt elements: the {n_modes}-mode "
-                  f"{model_name} series is mapped onto {chain.name} fitted to its J(t) over "
-                  f"the {duration:g} s test, RMSE {100 * error:.2g} % of J at the end",
-                  PeachcalWarning, stacklevel=2)
-    return chain, p
+    mapping = dem_approximation(model_name, parameters, duration, times)
+    chain = CREEP_MODELS[mapping["model"]]
+    if not mapping["exact"]:
+        what = (f"the {len(model_for(model_name, parameters).kv_pairs)}-mode {model_name} "
+                "series" if SPECTRA[model_name].kind == "prony" else
+                f"the {model_name} model (a continuous spectrum)")
+        warnings.warn(f"the DEM holds at most two Kelvin–Voigt elements: {what} is mapped "
+                      f"onto {chain.name} fitted to its J(t) over the {duration:g} s test, "
+                      f"RMSE {100 * mapping['rmse_rel']:.2g} % (at most "
+                      f"{100 * mapping['max_rel']:.2g} %) of J at the end", PeachcalWarning,
+                      stacklevel=2)
+    return chain, mapping["parameters"]
