@@ -6,6 +6,7 @@ import warnings
 import pytest
 
 from peachcal.errors import PeachcalWarning
+from peachcal.lab.catalogue import CHAINS
 from peachcal.lab.creep import CREEP_MODELS, chain_elements, chain_model
 from peachcal.lab.diagnose import NOT_MATERIAL, diagnose_creep
 from peachcal.lab.synthetic import creep_test
@@ -32,7 +33,7 @@ def _twin(diagnosis, effects):
 def test_combined_chains_are_models():
     assert chain_model(True, 1, True) == "burgers4"
     assert [p.name for p in CREEP_MODELS["burgers4"].fitted] == ["k_inst", "k", "b", "b_flow"]
-    for name in CREEP_MODELS:
+    for name in CHAINS:  # the series chains (the broad spectra are not chains)
         assert chain_model(*chain_elements(name)) == name
 
 
