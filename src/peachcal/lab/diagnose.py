@@ -45,8 +45,8 @@ import numpy as np
 from peachcal.errors import PeachcalWarning
 from peachcal.files import REASON_SUFFIX, finite_or_null
 from peachcal.lab import catalogue
-from peachcal.lab.fit import fit_creep, fit_friction, information_criteria, model_curve
-from peachcal.lab.noise import ar1_log_det, estimate_noise, prewhiten
+from peachcal.lab.fit import fit_creep, fit_friction, model_curve
+from peachcal.lab.noise import NOISE_MODELS, estimate_noise, noise_neg2ll, prewhiten
 
 __all__ = ["CANDIDATES", "COINCIDENT_SHARE", "EFFECTS", "FRICTION_EFFECTS", "MAX_COMBINED",
            "MIN_BIC_GAIN", "NOT_MATERIAL", "SECOND_LOAD_LEVEL", "SEPARATE_BY",
@@ -163,33 +163,38 @@ def _entry(model, extras, fit):
 
 
 def common_noise(fits):
-    """The noise every explanation is scored under: OU / AR(1) or white
-    (lab/noise.estimate_noise) of the residual of the closest converged fit (least
-    RSS), the one nearest to the instrument's own noise. Returns the noise dict with
-    ``from`` (that fit's model and extra terms)."""
+    """The noise every explanation is scored under: white, OU / AR(1), AR(1) + white
+    (arma11) or proportional to the signal (lab/noise.estimate_noise, chosen by
+    likelihood) of the residual of the closest converged fit (least RSS), the one
+    nearest to the instrument's own noise. Returns the noise dict with ``from`` (that
+    fit's model and extra terms) and ``signal`` (its curve [m], which the sd of
+    proportional noise follows, for every explanation alike)."""
     closest = min((f for f in fits if f.converged), default=None,
                   key=lambda f: f.statistics["rmse"])
     if closest is None:
         return None
-    noise = estimate_noise(closest.residual, closest.test.t)
+    noise = estimate_noise(closest.residual, closest.test.t, signal=closest.curve)
     noise["from"] = _chain_name(closest)
+    noise["signal"] = closest.curve
     return noise
 
 
 def scored_bic(fit, noise):
     """BIC of ``fit`` under the common ``noise``: the least-squares BIC when it is white;
-    under OU / AR(1) noise the exact Gaussian BIC of the residual with that phi
-    (whitened RSS, the log-determinant and phi counted). Under correlated noise the
+    otherwise the exact Gaussian BIC of the residual under that noise, its parameters
+    held (lab/noise.noise_neg2ll: whitened or standardized RSS and the log-determinant;
+    the noise's parameters beyond the scale counted). Under correlated noise the
     least-squares BIC counts every sample as independent evidence and overstates a
     gain about (1 + phi)/(1 - phi)-fold for slow terms (9x at phi = 0.8), so that a
-    second element fitted to the noise's slow wander would pass the rule."""
+    second element fitted to the noise's slow wander would pass the rule; under
+    proportional noise it weighs the large late samples as much as the small early
+    ones."""
     if noise is None or noise["model"] == "white":
         return fit.statistics["bic"]
-    t, n = fit.test.t, fit.statistics["n"]
-    whitened = prewhiten(fit.residual, t, noise["phi"])
-    return information_criteria(float(whitened @ whitened), n,
-                                fit.statistics["n_varied"] + 1,
-                                ar1_log_det(t, n, noise["phi"]))[1]
+    n = fit.statistics["n"]
+    base = noise_neg2ll(fit.residual, noise, fit.test.t, noise.get("signal", fit.curve))
+    return float(base + np.log(n) * (fit.statistics["n_varied"]
+                                     + NOISE_MODELS[noise["model"]] - 1))
 
 
 #: the weakest combination of a joint model's parameters is not identifiable on the test
@@ -290,10 +295,15 @@ def diagnose_creep(test, base=None):
     base = base if base is not None else fit_creep(test, "kv")
     before = {"model": base.model.name, "rmse": base.statistics["rmse"],
               "bic": base.statistics["bic"]}
-    diagnosis = {"structured": bool(base.residual_tests["structured"]), "effects": [],
-                 "ambiguous_with": [], "indistinguishable_with": [], "before": before,
-                 "after": dict(before), "candidates": {}, "combinations": {}}
-    if not base.residual_tests["structured"]:
+    structured = base.residual_tests["structured"]
+    diagnosis = {"structured": None if structured is None else bool(structured),
+                 "effects": [], "ambiguous_with": [], "indistinguishable_with": [],
+                 "before": before, "after": dict(before), "candidates": {},
+                 "combinations": {}}
+    if structured is None:  # too short to test: null, with the reason, and no effects
+        diagnosis["structured" + REASON_SUFFIX] = base.residual_tests.get(
+            "structured" + REASON_SUFFIX, "not tested")
+    if not structured:
         return diagnosis, base
     fit_chain = _fitter(test)
     fits = {frozenset(): base}  # frozenset of effects -> fit

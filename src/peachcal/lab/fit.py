@@ -122,17 +122,18 @@ def information_criteria(rss, n, n_params, log_det=0.0):
     return float(base + 2 * n_params), float(base + np.log(n) * n_params)
 
 
-def residual_structure(residual, t=None, noise=None):
+def residual_structure(residual, t=None, noise=None, signal=None):
     """Does the residual (at times ``t``; sample order when None) hold more than its
     noise? :func:`peachcal.lab.noise.residual_structure` at :data:`STRUCTURE_ALPHA` and
     :data:`LJUNG_BOX_LAG`: the runs and Ljung–Box tests of the raw residual decide when
     the noise is white, those of the prewhitened residual when it is
     OU / AR(1), Bonferroni over the tests that decide. ``structured`` is False in at
     least 99 % of clean cases under either noise.
-    ``noise``: the residual's noise model when already estimated (noise.estimate_noise).
+    ``noise``: the residual's noise model when already estimated (noise.estimate_noise);
+    ``signal``: the fitted curve, which the sd of proportional noise follows.
     """
     return _noise.residual_structure(residual, t, alpha=STRUCTURE_ALPHA, lag=LJUNG_BOX_LAG,
-                                     noise=noise)
+                                     noise=noise, signal=signal)
 
 
 # --- creep ------------------------------------------------------------------------------
@@ -356,39 +357,46 @@ def _creep_report(test, spec, result, extras=()):
     curve = test.x + np.asarray(result.residual, dtype=float)  # lmfit's residual: fit - data
     residual = test.x - curve
     n = len(residual)
-    # the noise (lab/noise.py): white keeps the least-squares fit as it is; OU / AR(1)
-    # noise around an adequate model gets the GLS refit (prewhitened residual), whose
-    # covariance is honest under it. A model that misses something (a structured
-    # residual even under the correlated noise) keeps its least-squares values: its
-    # misfit, not the instrument, made the correlation, and the diagnosis replaces it
-    noise = _noise.estimate_noise(residual, test.t)
+    # the noise (lab/noise.py), chosen by likelihood among white, ar1, arma11 and the
+    # proportional models (their sd follows the fitted curve): white keeps the
+    # least-squares fit as it is; correlated noise (ar1, arma11) around an adequate
+    # model gets the GLS refit (prewhitened residual), proportional noise the WLS refit
+    # (weights from the fitted curve), whose covariance is honest under it. A model that
+    # misses something (a structured residual even under the noise model) keeps its
+    # least-squares values: its misfit, not the instrument, made the noise, and the
+    # diagnosis replaces it. A curve too short to test (structured None) keeps plain
+    # least squares: nothing says that its noise model holds
+    noise = _noise.estimate_noise(residual, test.t, signal=curve)
     reported = spec.parameters + tuple(EXTRA_TERMS[e] for e in extras)
-    gls_phi = None
-    structure = residual_structure(residual, test.t, noise)
-    if noise["model"] == "ar1" and not structure["structured"]:
+    refit_noise = None
+    structure = residual_structure(residual, test.t, noise, signal=curve)
+    if noise["model"] != "white" and structure["structured"] is False:
         ols = result
 
         def raw(p):
             return model_curve(spec, p.valuesdict(), test, extras) - test.x
 
-        for _ in range(2):  # phi from the OLS residual, then once more from the GLS one
+        for _ in range(2):  # noise from the OLS residual, then once more from the refit's
             # from the least-squares optimum: a short polish, as from a projected start
-            refit = _noise.gls_minimize(raw, result.params, test.t, noise["phi"],
-                                        POLISH_EVALUATIONS * (result.nvarys + 1))
+            refit = _noise.noise_minimize(raw, result.params, noise, test.t, curve,
+                                          POLISH_EVALUATIONS * (result.nvarys + 1))
             if not refit.success:
                 break
-            result, gls_phi = refit, noise["phi"]
+            result, refit_noise = refit, noise
             residual = -raw(result.params)
-            noise = _noise.estimate_noise(residual, test.t)
-            if noise["model"] == "white" or abs(noise["phi"] - gls_phi) < 0.02:
+            curve = test.x - residual
+            noise = _noise.estimate_noise(residual, test.t, signal=curve)
+            if noise["model"] != refit_noise["model"] or _same_noise(noise, refit_noise):
                 break
-        if gls_phi is None:
-            _warn(notes, f"{test.source}: the GLS refit under the correlated noise "
-                         f"(phi = {noise['phi']:.3g}) failed; the standard errors assume "
-                         "white noise and are too small")
-        else:  # the GLS residual and its noise: tested again
-            structure = residual_structure(residual, test.t, noise)
-        curve = test.x - residual
+        if refit_noise is None:
+            _warn(notes, f"{test.source}: the refit under the {noise['model']} noise "
+                         "failed; the standard errors assume white noise and are too small")
+            noise = _noise.estimate_noise(residual, test.t, signal=curve)
+        else:  # the refit's residual under the noise it was weighted by: tested again
+            noise = refit_noise if noise["model"] != refit_noise["model"] else noise
+            structure = residual_structure(residual, test.t, noise, signal=curve)
+    if structure["structured"] is None:  # untested: the noise is not modelled either
+        noise = _noise.estimate_noise(residual, test.t, models=("white",))
     rss = float(residual @ residual)
     tss = float(np.sum((test.x - test.x.mean()) ** 2))
     converged = bool(result.success and result.errorbars)
@@ -414,16 +422,15 @@ def _creep_report(test, spec, result, extras=()):
     aic, bic = information_criteria(rss, n, result.nvarys)
     statistics = {"rmse": float(np.sqrt(rss / n)), "r2": float(1 - rss / tss) if tss else None,
                   "aic": aic, "bic": bic, "n": int(n), "n_varied": int(result.nvarys),
-                  "noise": {key: noise[key] for key in ("model", "phi", "tau_s", "sigma",
-                                                        "p_value")}}
-    if noise["model"] == "ar1":  # the Gaussian likelihood under the noise, phi counted
-        whitened = _noise.prewhiten(residual, test.t, noise["phi"])
-        statistics["noise"]["aic"], statistics["noise"]["bic"] = information_criteria(
-            float(whitened @ whitened), n, result.nvarys + 1,
-            _noise.ar1_log_det(test.t, n, noise["phi"]))
-    statistics["noise"]["stderr"] = "ols" if gls_phi is None else "gls"
-    if gls_phi is not None:  # what the white-noise covariance said, for comparison
-        statistics["noise"]["gls_phi"] = float(gls_phi)
+                  "noise": _noise_block(noise, residual, test.t, curve, result.nvarys)}
+    statistics["noise"]["stderr"] = {None: "ols", "ar1": "gls", "arma11": "gls"}.get(
+        None if refit_noise is None else refit_noise["model"], "wls")
+    if structure["structured"] is None:
+        statistics["noise"]["stderr" + REASON_SUFFIX] = (
+            f"{structure['structured' + REASON_SUFFIX]}: plain least squares")
+    if refit_noise is not None:  # what the white-noise covariance said, for comparison
+        if refit_noise["model"] == "ar1":
+            statistics["noise"]["gls_phi"] = float(refit_noise["phi"])
         statistics["noise"]["ols_stderr"] = {
             p.name: _stderr(ols.params[p.name].stderr) for p in reported}
     if not result.success:
@@ -451,6 +458,30 @@ def _creep_report(test, spec, result, extras=()):
                     curve=curve, residual=residual, residual_tests=structure,
                     moduli=moduli, warnings=notes, extras=tuple(extras),
                     correlations_reason=why)
+
+
+def _same_noise(a, b):
+    """Two estimates of one noise model close enough to stop refitting."""
+    if a["model"] == "ar1":
+        return abs(a["phi"] - b["phi"]) < 0.02
+    pa, pb = a.get("parameters", {}), b.get("parameters", {})
+    return all(abs(pa[k] - pb.get(k, np.inf)) <= 0.02 * max(abs(pa[k]), 1e-300)
+               or (k in ("phi", "theta") and abs(pa[k] - pb.get(k, np.inf)) < 0.02)
+               for k in ("phi", "theta", "absolute_share") if k in pa)
+
+
+def _noise_block(noise, residual, t, curve, n_varied):
+    """The statistics' ``noise``: the chosen model, its parameters, and the AIC and BIC
+    of the fit under it (the exact Gaussian likelihood, the noise parameters counted)."""
+    block = {key: noise[key] for key in ("model", "phi", "tau_s", "sigma", "p_value")}
+    block["parameters"] = dict(noise.get("parameters", {}))
+    block["tau_max_s"] = noise.get("tau_max_s")
+    if noise["model"] != "white":
+        n = residual.size
+        base = _noise.noise_neg2ll(residual, noise, t, curve)
+        k = n_varied + _noise.NOISE_MODELS[noise["model"]] - 1
+        block["aic"], block["bic"] = float(base + 2 * k), float(base + np.log(n) * k)
+    return block
 
 
 def _stderr(stderr):
