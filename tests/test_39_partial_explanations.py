@@ -49,10 +49,15 @@ def test_a_broad_spectrum_with_flow_has_flow_named_and_what_remains_said():
     # what is named removed far more than the rule's threshold of half the KV residual
     assert 1 - remaining["share"] > DOMINANT_SHARE + 0.4
     assert remaining["rms_reduction"] > 5.0
-    assert "b_flow" in fit.parameters
+    # the spectrum with flow fits what the named chain leaves, and is the fit kept
+    assert remaining["spectrum"]["share_left"] < DOMINANT_SHARE / 10
+    assert diagnosis["kept"]["model"] == remaining["spectrum"]["model"] == "prony-flow"
+    assert fit.model.flow is not None and len(fit.model.kv_pairs) >= 3
+    # its flow is the truth's within 5 % (measured -3.8 %: seven modes fitted by fewer)
+    assert fit.parameters["b_flow"].value == pytest.approx(5e5, rel=0.05)
     base = fit_creep(test, "kv")
     overall, parts = removed_shares(test, base, fit)
-    assert overall == pytest.approx(1 - remaining["share"])
+    assert overall > 1 - remaining["share"]
     assert parts and all(share > 0.5 * overall for share in parts.values())
 
 

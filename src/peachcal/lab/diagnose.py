@@ -47,6 +47,7 @@ from peachcal.files import REASON_SUFFIX, finite_or_null
 from peachcal.lab import catalogue
 from peachcal.lab.fit import fit_creep, fit_friction, model_curve
 from peachcal.lab.noise import NOISE_MODELS, estimate_noise, noise_neg2ll, prewhiten
+from peachcal.lab.threads import one_blas_thread
 
 __all__ = ["CANDIDATES", "COINCIDENT_SHARE", "EFFECTS", "FRICTION_EFFECTS", "MAX_COMBINED",
            "MIN_BIC_GAIN", "NOT_MATERIAL", "SECOND_LOAD_LEVEL", "SEPARATE_BY",
@@ -287,6 +288,7 @@ def joint_information(fit, noise):
             "identifiability": verdict, **sd, "weakest": weakest, "singular_share": share}
 
 
+@one_blas_thread
 def diagnose_creep(test, base=None):
     """Diagnose the KV fit of ``test``; returns (diagnosis dict, best fit).
 
@@ -339,9 +341,7 @@ def diagnose_creep(test, base=None):
     if partial:  # nothing whitens: what removes the dominant share of the residual
         good = sorted(_dominant(test, fits, bic, diagnosis["combinations"]), key=bic.get)
         if not good:
-            diagnosis["effects"] = [UNEXPLAINED]
-            diagnosis["remaining"] = _remaining(test, base, base)
-            return diagnosis, _uncontradicted(test, fits, bic, [frozenset()], diagnosis)
+            return _by_spectrum(test, fits, bic, noise, diagnosis)
     best = fits[good[0]]
     sd = best.statistics["rmse"]
     coincident, close = [], []
@@ -378,9 +378,62 @@ def diagnose_creep(test, base=None):
     diagnosis["after"] = {"model": _chain_name(chosen),
                           "rmse": chosen.statistics["rmse"], "bic": chosen.statistics["bic"]}
     diagnosis["added_parameters"] = _added_parameters(chosen, base)
-    if partial:
-        diagnosis["remaining"] = _remaining(test, base, chosen)
-    return diagnosis, _uncontradicted(test, fits, bic, [named], diagnosis)
+    kept = _uncontradicted(test, fits, bic, [named], diagnosis)
+    if not partial:
+        return diagnosis, kept
+    # what the named explanation leaves: a broad spectrum (with flow where it has it)
+    # that fits it is the fit kept
+    spectrum = _spectrum_fit(test, flow=chosen.model.flow is not None)
+    diagnosis["remaining"] = _remaining(test, base, chosen, spectrum)
+    if (spectrum is not None and diagnosis["remaining"]["spectrum"]["share_left"]
+            <= DOMINANT_SHARE and scored_bic(spectrum, noise) < scored_bic(kept, noise)
+            - MIN_BIC_GAIN and not _too_slow(spectrum, test)):
+        diagnosis["kept"] = {"model": _chain_name(spectrum), "effects": _spectrum_effects(
+            spectrum), "reason": f"{diagnosis['remaining']['description']} that "
+            f"{_chain_name(chosen)} leaves"}
+        diagnosis["after"] = {"model": _chain_name(spectrum),
+                              "rmse": spectrum.statistics["rmse"],
+                              "bic": spectrum.statistics["bic"]}
+        return diagnosis, spectrum
+    return diagnosis, kept
+
+
+def _by_spectrum(test, fits, bic, noise, diagnosis):
+    """The diagnosis where no chain of the catalogue counts: the broad spectra (a Prony
+    series, with and without flow) under the same rule (:data:`MIN_BIC_GAIN` under the
+    common noise, the dominant share removed consistently, every time within the test);
+    the effects named are the parts of the spectrum (a free spring, flow, more than one
+    retardation time). Otherwise ``unexplained``."""
+    base = fits[frozenset()]
+    spectra = [f for f in (_spectrum_fit(test, False), _spectrum_fit(test, True)) if f]
+    spectrum = min(spectra, key=lambda f: scored_bic(f, noise), default=None)
+    diagnosis["remaining"] = _remaining(test, base, base, spectrum)
+    if spectrum is not None and bic[frozenset()] - scored_bic(spectrum, noise) \
+            >= MIN_BIC_GAIN and not _too_slow(spectrum, test):
+        overall, shares = removed_shares(test, base, spectrum)
+        if overall >= DOMINANT_SHARE and all(v >= 0.5 * overall for v in shares.values()):
+            diagnosis["effects"] = _spectrum_effects(spectrum)
+            diagnosis["remaining"] = _remaining(test, base, spectrum, spectrum)
+            diagnosis["after"] = {"model": _chain_name(spectrum),
+                                  "rmse": spectrum.statistics["rmse"],
+                                  "bic": spectrum.statistics["bic"]}
+            diagnosis["added_parameters"] = _added_parameters(spectrum, base)
+            return diagnosis, spectrum
+    diagnosis["effects"] = [UNEXPLAINED]
+    return diagnosis, _uncontradicted(test, fits, bic, [frozenset()], diagnosis)
+
+
+def _spectrum_effects(fit):
+    """The effects of the catalogue a spectrum fit holds: a free spring, flow, and more
+    than one retardation time (a second retardation, and more)."""
+    effects = []
+    if fit.model.instant is not None:
+        effects.append("instantaneous-elasticity")
+    if fit.model.flow is not None:
+        effects.append("viscous-flow")
+    if len(fit.model.kv_pairs) > 1:
+        effects.append("second-retardation")
+    return _order(effects)
 
 
 def _too_slow(fit, test):
@@ -475,25 +528,29 @@ def _dominant(test, fits, bic, combinations_entries):
     return found
 
 
-def _remaining(test, base, chosen):
+def _remaining(test, base, chosen, spectrum):
     """What the named explanation (``chosen``; the plain fit when nothing is named)
     leaves: its share of the plain fit's residual sum of squares, the RMS reduction,
-    and, where a broad retardation spectrum (lab/spectrum.py: a Prony series, the modes
-    chosen by BIC, with flow when the explanation has it) reduces it further, that."""
+    and what the broad ``spectrum`` fit (lab/spectrum.py: a Prony series, the modes
+    chosen by BIC; None when it failed) leaves of that."""
     overall, _ = removed_shares(test, base, chosen)
     out = {"share": 1.0 - overall,
            "rms_reduction": base.statistics["rmse"] / chosen.statistics["rmse"]
            if chosen.statistics["rmse"] > 0 else None,
            "description": "structure that no model of the catalogue reduces materially"}
-    spectrum = _spectrum_fit(test, flow="dashpot" in {e.kind for e in chosen.model.parts})
     if spectrum is None:
         return out
-    left = float(spectrum.residual @ spectrum.residual) / float(
-        chosen.residual @ chosen.residual)
+    rss = float(chosen.residual @ chosen.residual)
+    left = float(spectrum.residual @ spectrum.residual) / rss if rss > 0 else 1.0
     out["spectrum"] = {"model": _chain_name(spectrum), "modes": _modes(spectrum),
                        "share_left": left, "white": not spectrum.residual_tests["structured"],
                        "rmse": spectrum.statistics["rmse"], "bic": spectrum.statistics["bic"]}
-    if left <= DOMINANT_SHARE:
+    if spectrum is chosen:
+        out["description"] = (f"a broad retardation spectrum: a Prony series of "
+                              f"{_modes(spectrum)} modes" + (
+                                  "" if out["spectrum"]["white"] else
+                                  ", whose residual is still structured"))
+    elif left <= DOMINANT_SHARE:
         out["description"] = (f"a broad retardation spectrum: a Prony series of "
                               f"{_modes(spectrum)} modes leaves {100 * left:.3g} % of it"
                               + (" (white)" if out["spectrum"]["white"] else ""))
@@ -517,7 +574,7 @@ def _spectrum_fit(test, flow):
 
 
 def _modes(fit):
-    return sum(1 for e in fit.model.parts if e.kind == "kv")
+    return len(fit.model.kv_pairs)
 
 
 def _combine(test, fits, fit_chain):
@@ -585,6 +642,7 @@ FRICTION_EFFECTS = {"constant-offset": "offset", "load-dependent-friction": "loa
 FRICTION_ALPHA = 0.01
 
 
+@one_blas_thread
 def diagnose_friction(tests, base=None):
     """Diagnose the Coulomb fit of ``tests``; returns (diagnosis dict, best fit).
 

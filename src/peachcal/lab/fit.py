@@ -7,6 +7,7 @@ synthetic data that they are honest. Non-convergence is reported
 (``converged: False`` plus a :class:`PeachcalWarning`), never raised.
 """
 
+import importlib
 import warnings
 from dataclasses import dataclass, field
 
@@ -20,6 +21,7 @@ from peachcal.lab import noise as _noise
 from peachcal.lab.catalogue import CHAINS, SPECTRA, TERMS, chain_of
 from peachcal.lab.creep import CREEP_MODELS, creep_response
 from peachcal.lab.projection import linear_terms, load_path, projected_start
+from peachcal.lab.threads import one_blas_thread
 
 __all__ = [
     "CreepFit",
@@ -244,6 +246,18 @@ def _minimize(model, test, start, extras=(), max_nfev=None):
     return result
 
 
+#: the module that fits the broad spectra of lab/catalogue.SPECTRA. It builds on this
+#: one (fit_creep, the report, the criteria), so this one reaches it by name, at the
+#: first fit of a spectrum, rather than by an import that would close a circle
+BROAD_SPECTRA_MODULE = "peachcal.lab.spectrum"
+
+
+def _broad_fitter():
+    """lab/spectrum.fit_broad(test, model, extras), loaded by name."""
+    return importlib.import_module(BROAD_SPECTRA_MODULE).fit_broad
+
+
+@one_blas_thread
 def fit_creep(test, model="kv", extras=(), locate_onset=True, seeds=True):
     """Fit ``model`` (a name of :data:`CREEP_MODELS`) to a :class:`CreepTest`, with the
     extra terms of :data:`EXTRA_TERMS` named in ``extras`` (the diagnosis adds those).
@@ -312,9 +326,7 @@ def fit_creep(test, model="kv", extras=(), locate_onset=True, seeds=True):
                         if term.automatic and term.name not in extras and term.applies(test))
     load_terms = tuple(name for name in extras if TERMS[name].automatic)
     if model in SPECTRA:  # a broad spectrum: its modes or its order (lab/spectrum.py)
-        from peachcal.lab.spectrum import fit_broad
-
-        return fit_broad(test, model, extras)
+        return _broad_fitter()(test, model, extras)
     k0, b0 = _kv_guess(test)
     if model == PLAIN and extras == load_terms:
         result = _minimize(spec, test, {"k": k0, "b": b0}, load_terms)
@@ -527,6 +539,7 @@ def population_summary(fits):
 FRICTION_FIT_MODELS = ("coulomb", "offset", "load-dependent")
 
 
+@one_blas_thread
 def fit_friction(tests, model="coulomb"):
     """Fit the pooled trials of ``tests``: ``coulomb`` F = mu N through the origin,
     ``offset`` F = c + mu N, ``load-dependent`` F = (mu + beta N) N.

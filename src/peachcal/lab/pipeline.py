@@ -10,10 +10,12 @@ from peachcal.lab.diagnose import diagnose_creep, diagnose_friction
 from peachcal.lab.documents import creep_document, friction_document, fruit_section
 from peachcal.lab.fit import fit_creep, fit_friction
 from peachcal.lab.load import read_creep_csv, read_friction_csv
+from peachcal.lab.threads import one_blas_thread
 
 __all__ = ["fit_creep_files", "fit_friction_files"]
 
 
+@one_blas_thread
 def fit_creep_files(files, model="kv", *, progress=None, columns=None):
     """(fits, sections) of creep-test CSV ``files``: each read, fitted with ``model`` (a
     name of lab.creep.CREEP_MODELS, or ``auto``) and diagnosed; ``sections``: the
@@ -32,6 +34,7 @@ def fit_creep_files(files, model="kv", *, progress=None, columns=None):
     return fits, {"creep": creep_document(fits), "fruit": fruit_section(tests)}
 
 
+@one_blas_thread
 def fit_friction_files(files, model="coulomb", *, columns=None):
     """(fit, section) of shear-box CSV ``files``, their trials pooled: fitted with
     ``model`` (a name of lab.fit.FRICTION_FIT_MODELS, or ``auto``) and diagnosed;

@@ -29,6 +29,7 @@ element (:data:`ABSENT`) that the full fit may keep or revive.
 """
 
 import numpy as np
+from scipy.linalg import qr
 from scipy.optimize import least_squares, lsq_linear
 
 from peachcal.lab.catalogue import TERMS
@@ -96,8 +97,11 @@ def _solve(a, y, lower, reduced=False):
     augmented = np.vstack([scaled, RIDGE * np.linalg.norm(y) * np.eye(m)])
     target = np.r_[y, np.zeros(m)]
     if reduced:
-        q, r = np.linalg.qr(augmented)
-        augmented, target = r, q.T @ target
+        # R of [A | y] holds A's factor and the first m entries of Q^T y: Q is never
+        # formed (numpy's qr forms it: 4x slower on one thread, and 50x when a busy
+        # machine's BLAS threads fight over the cores)
+        r = qr(np.column_stack([augmented, target]), mode="r", check_finite=False)[0]
+        augmented, target = r[:m, :m], r[:m, m]
     if np.all(np.isinf(lower)):
         c = np.linalg.lstsq(augmented, target, rcond=None)[0]
     else:

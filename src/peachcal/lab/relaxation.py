@@ -34,6 +34,7 @@ from peachcal.errors import InputError
 from peachcal.lab.fit import Param, information_criteria, residual_structure
 from peachcal.lab.relaxation_load import RelaxationTest, read_relaxation_csv
 from peachcal.lab.superposition import kv_history
+from peachcal.lab.threads import one_blas_thread
 
 __all__ = ["MAX_ARMS", "RELAXATION_MODELS", "RelaxationFit", "RelaxationTest",
            "fit_relaxation", "read_relaxation_csv", "relaxation_force"]
@@ -331,6 +332,7 @@ def _fit_peleg(test):
     return fit
 
 
+@one_blas_thread
 def fit_relaxation(test, model="maxwell", extras=()):
     """Fit ``model`` to a :class:`RelaxationTest`.
 

@@ -19,6 +19,7 @@ from peachcal.lab.documents import provenance
 from peachcal.lab.fit import population_summary
 from peachcal.lab.relaxation import fit_relaxation, read_relaxation_csv
 from peachcal.lab.relaxation_creep import creep_equivalent
+from peachcal.lab.threads import one_blas_thread
 
 __all__ = ["BIC_MARGIN", "RELAXATION_EFFECTS", "diagnose_relaxation",
            "fit_relaxation_files", "relaxation_document"]
@@ -228,6 +229,7 @@ def creep_section(doc):
             "provenance": doc["provenance"]}
 
 
+@one_blas_thread
 def fit_relaxation_files(files, model="maxwell", columns=None):
     """(fits, sections) of relaxation CSV ``files``: each read, fitted with ``model`` (a
     name of lab.relaxation.RELAXATION_MODELS or ``auto``: the Prony series BIC
