@@ -42,22 +42,24 @@ def kv_with_hum(seed=0, n=3000, duration=300.0):
 
 
 def test_a_broad_spectrum_with_flow_has_flow_named_and_what_remains_said():
+    """No chain whitens a seven-mode spectrum; the Prony series with flow explains far
+    more than the best chain (kv2-flow leaves 0.2 % of the KV residual, the series its
+    noise): it is named by its parts and kept."""
     test = broad_melt()
     diagnosis, fit = diagnose_creep(test)
     assert diagnosis["structured"] and "viscous-flow" in diagnosis["effects"]
+    assert "second-retardation" in diagnosis["effects"]
     remaining = diagnosis["remaining"]
-    # what is named removed far more than the rule's threshold of half the KV residual
-    assert 1 - remaining["share"] > DOMINANT_SHARE + 0.4
-    assert remaining["rms_reduction"] > 5.0
-    # the spectrum with flow fits what the named chain leaves, and is the fit kept
-    assert remaining["spectrum"]["share_left"] < DOMINANT_SHARE / 10
-    assert diagnosis["kept"]["model"] == remaining["spectrum"]["model"] == "prony-flow"
+    assert remaining["description"].startswith("a broad retardation spectrum")
+    assert remaining["spectrum"]["model"] == fit.model.name == "prony-flow"
     assert fit.model.flow is not None and len(fit.model.kv_pairs) >= 3
-    # its flow is the truth's within 5 % (measured -3.8 %: seven modes fitted by fewer)
+    # far more than the rule's half of the KV residual removed
+    assert 1 - remaining["share"] > DOMINANT_SHARE + 0.49 and remaining["rms_reduction"] > 100
+    # the flow is the truth's within 5 % (measured -3.8 %: seven modes fitted by six)
     assert fit.parameters["b_flow"].value == pytest.approx(5e5, rel=0.05)
     base = fit_creep(test, "kv")
     overall, parts = removed_shares(test, base, fit)
-    assert overall > 1 - remaining["share"]
+    assert overall == pytest.approx(1 - remaining["share"])
     assert parts and all(share > 0.5 * overall for share in parts.values())
 
 

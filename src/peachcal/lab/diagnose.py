@@ -316,32 +316,28 @@ def diagnose_creep(test, base=None):
     _combine(test, fits, fit_chain)
     # every explanation scored under one noise model, then the rule
     noise = common_noise(list(fits.values()))
-    bic = {key: scored_bic(fit, noise) for key, fit in fits.items()}
-    counts = {}
-    for key, fit in fits.items():
-        if not key:
-            continue
-        model, extras = combined_model(key)
-        entry = _entry(model, extras, fit)
-        entry["bic_gain"] = bic[frozenset()] - bic[key]
-        counts[key] = _counts(entry)
-        if len(key) == 1:
-            diagnosis["candidates"][next(iter(key))] = entry
-            continue
-        entry["effects"] = _order(key)
-        entry["bic_gain_over_parts"] = min(
-            bic[p] - bic[key] for p in map(frozenset, combinations(key, len(key) - 1))
-            if p in fits)
-        counts[key] = counts[key] and entry["bic_gain_over_parts"] >= MIN_BIC_GAIN
-        diagnosis["combinations"]["+".join(entry["effects"])] = entry
-    diagnosis["noise"] = None if noise is None else {
-        key: noise[key] for key in ("model", "phi", "tau_s", "sigma", "from")}
+    bic, counts = _score(fits, noise, diagnosis)
     good = sorted((k for k, c in counts.items() if c), key=bic.get)
     partial = not good
-    if partial:  # nothing whitens: what removes the dominant share of the residual
+    spectra = {}
+    if partial:
+        # nothing whitens: the broad spectra join, and the noise is estimated again on
+        # the closest fit with them (a chain that misses a broad spectrum leaves a slow
+        # misfit that a correlated noise would absorb: every gain would be scored away)
+        spectra = {flow: fit for flow in (False, True)
+                   if (fit := _spectrum_fit(test, flow)) is not None}
+        noise = common_noise([*fits.values(), *spectra.values()])
+        bic, counts = _score(fits, noise, diagnosis)
+        # what removes the dominant share of the residual
         good = sorted(_dominant(test, fits, bic, diagnosis["combinations"]), key=bic.get)
-        if not good:
-            return _by_spectrum(test, fits, bic, noise, diagnosis)
+    diagnosis["noise"] = None if noise is None else {
+        key: noise[key] for key in ("model", "phi", "tau_s", "sigma", "from")}
+    if partial:
+        # a broad spectrum that explains more than the best chain (by BIC) is named
+        spectrum = min(spectra.values(), key=lambda f: scored_bic(f, noise), default=None)
+        if not good or (spectrum is not None and scored_bic(spectrum, noise)
+                        < bic[good[0]] - MIN_BIC_GAIN):
+            return _by_spectrum(test, fits, bic, noise, diagnosis, spectrum)
     best = fits[good[0]]
     sd = best.statistics["rmse"]
     coincident, close = [], []
@@ -383,7 +379,7 @@ def diagnose_creep(test, base=None):
         return diagnosis, kept
     # what the named explanation leaves: a broad spectrum (with flow where it has it)
     # that fits it is the fit kept
-    spectrum = _spectrum_fit(test, flow=chosen.model.flow is not None)
+    spectrum = spectra.get(chosen.model.flow is not None)
     diagnosis["remaining"] = _remaining(test, base, chosen, spectrum)
     if (spectrum is not None and diagnosis["remaining"]["spectrum"]["share_left"]
             <= DOMINANT_SHARE and scored_bic(spectrum, noise) < scored_bic(kept, noise)
@@ -398,15 +394,38 @@ def diagnose_creep(test, base=None):
     return diagnosis, kept
 
 
-def _by_spectrum(test, fits, bic, noise, diagnosis):
-    """The diagnosis where no chain of the catalogue counts: the broad spectra (a Prony
-    series, with and without flow) under the same rule (:data:`MIN_BIC_GAIN` under the
-    common noise, the dominant share removed consistently, every time within the test);
-    the effects named are the parts of the spectrum (a free spring, flow, more than one
-    retardation time). Otherwise ``unexplained``."""
+def _score(fits, noise, diagnosis):
+    """(BIC of every explanation under ``noise``, whether each counts by the white
+    rule); fills the diagnosis's ``candidates`` and ``combinations``."""
+    bic = {key: scored_bic(fit, noise) for key, fit in fits.items()}
+    counts = {}
+    for key, fit in fits.items():
+        if not key:
+            continue
+        model, extras = combined_model(key)
+        entry = _entry(model, extras, fit)
+        entry["bic_gain"] = bic[frozenset()] - bic[key]
+        counts[key] = _counts(entry)
+        if len(key) == 1:
+            diagnosis["candidates"][next(iter(key))] = entry
+            continue
+        entry["effects"] = _order(key)
+        entry["bic_gain_over_parts"] = min(
+            bic[p] - bic[key] for p in map(frozenset, combinations(key, len(key) - 1))
+            if p in fits)
+        counts[key] = counts[key] and entry["bic_gain_over_parts"] >= MIN_BIC_GAIN
+        diagnosis["combinations"]["+".join(entry["effects"])] = entry
+    return bic, counts
+
+
+def _by_spectrum(test, fits, bic, noise, diagnosis, spectrum):
+    """The diagnosis where no chain of the catalogue counts, or a broad ``spectrum``
+    (the better by BIC of the Prony series with and without flow; None when both
+    failed) explains more than the best chain: the spectrum under the same rule
+    (:data:`MIN_BIC_GAIN` under the common noise, the dominant share removed
+    consistently, every time within the test); the effects named are its parts (a
+    free spring, flow, more than one retardation time). Otherwise ``unexplained``."""
     base = fits[frozenset()]
-    spectra = [f for f in (_spectrum_fit(test, False), _spectrum_fit(test, True)) if f]
-    spectrum = min(spectra, key=lambda f: scored_bic(f, noise), default=None)
     diagnosis["remaining"] = _remaining(test, base, base, spectrum)
     if spectrum is not None and bic[frozenset()] - scored_bic(spectrum, noise) \
             >= MIN_BIC_GAIN and not _too_slow(spectrum, test):
