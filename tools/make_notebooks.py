@@ -485,6 +485,87 @@ friction and fruits lifting off, an upper fruit rides the lower one too often
 ]
 
 
+REAL_CURVES = [
+    ("md", """# 07 — Real measured curves: a creep recovery, a melt's flow, a food tissue's relaxation
+
+The lab stage on curves measured by others, shipped in `data/real/` with their sources
+and licences (`data/real/README.md`; converted by `tools/convert_real_data.py`,
+nothing resampled or smoothed):
+
+- the creep **recovery** of the polyethylene melt CM3 at 150 °C under 10 Pa, 260
+  log-spaced samples, from RepTate's example data (github.com/jorge-ramirez-upm/RepTate,
+  `data/Creep/CM3_CreepRecovery.creep`, GPL-3.0): after a creep that reached steady
+  flow, the recovered strain is the recoverable compliance, a solid's curve with **no
+  flow**;
+- the shear creep of a **polystyrene melt** at 175 °C, 3599 samples, from pyRheo's
+  demo data (github.com/comphy-lab/pyRheo, `demos/data/polystyrene/`, GPL-3.0), whose
+  authors' fit gives a flow viscosity of 268 205 Pa s;
+- the stress relaxation of **fish muscle**, a food tissue, from the same pyRheo demos.
+
+A shear rheometer's compliance J(t) is written as a creep test on a nominal plate
+(gap 1 mm, diameter 25 mm: strain = sigma0 J(t), force = sigma0 A), so peachcal's
+stiffnesses and dampings map back to moduli and viscosities by h/A (the fit's
+`moduli`)."""),
+    ("code", """import warnings
+
+import pandas as pd
+
+from peachcal.files import shipped_data_dir
+from peachcal.lab.diagnose import diagnose_creep
+from peachcal.lab.fit import fit_creep
+from peachcal.lab.load import read_creep_csv
+from peachcal.lab.relaxation_diagnosis import fit_relaxation_files
+from peachcal.report import figures
+
+real = shipped_data_dir() / "real"
+recovery = read_creep_csv(real / "reptate_cm3_recovery.csv")
+{key: recovery.metadata[key] for key in ("material", "source", "licence", "expect")}"""),
+    ("md", """## A solid's recovery: the plain Kelvin–Voigt fit, then the diagnosis
+
+The paper's single KV element misses the recovery's broad spectrum. No chain of the
+catalogue leaves only noise, so the diagnosis asks what removes the dominant share of
+the residual (docs/formats.md, `remaining`): here a Prony series, its modes chosen by
+the BIC, without flow."""),
+    ("code", """with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    base = fit_creep(recovery, "kv")
+    diagnosis, kept = diagnose_creep(recovery, base)
+pd.DataFrame([{"model": f.model.name, "R2": f.statistics["r2"], "rmse [m]": f.statistics["rmse"],
+               "structured": f.residual_tests["structured"]} for f in (base, kept)])"""),
+    ("code", """{"effects": diagnosis["effects"], "remaining": diagnosis["remaining"]["description"],
+ "flow in the kept fit": kept.model.flow is not None,
+ "retardation times [s]": [round(p.value, 3) for n, p in kept.parameters.items()
+                           if n.startswith("t_rel")]}"""),
+    ("code", """figures.creep_figure([base, kept])"""),
+    ("md", """## A melt's terminal flow against the source's published viscosity
+
+eta0 = b_flow · h / A (the fit's `moduli["eta_flow"]`)."""),
+    ("code", """melt = read_creep_csv(real / "pyrheo_ps175_creep.csv")
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    diagnosis, kept = diagnose_creep(melt)
+published = float(melt.metadata["source_value"])
+eta0 = kept.moduli["eta_flow"].value
+{"effects": diagnosis["effects"], "model kept": kept.model.name,
+ "eta0 [Pa s]": round(eta0), "published [Pa s]": published,
+ "ratio": round(eta0 / published, 3)}"""),
+    ("md", """## A food tissue's stress relaxation
+
+`fit-relaxation --model auto`: the number of Maxwell arms chosen by the BIC, its own
+diagnosis, and the creep equivalent by the exact interconversion (docs/relaxation.md).
+pyRheo's authors fit a fractional Maxwell model to it (their notebook
+`demo_relaxation_fishmuscle.ipynb`)."""),
+    ("code", """with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    fits, sections = fit_relaxation_files([real / "pyrheo_fishmuscle_relaxation.csv"],
+                                          model="auto")
+doc = sections["relaxation"]
+{"model": doc["model"], "arms": doc["n_arms"], "R2": doc["statistics"]["r2"],
+ "effects": doc["diagnosis"]["effects"],
+ "creep equivalent": doc["creep_equivalent"]["model"]}"""),
+]
+
+
 def build(cells):
     nb = nbf.v4.new_notebook()
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
@@ -502,6 +583,7 @@ if __name__ == "__main__":
                         ("02_dem_calibration.ipynb", DEM_CALIBRATION),
                         ("03_box_vibration.ipynb", BOX_VIBRATION),
                         ("04_close_the_loop.ipynb", CLOSE_THE_LOOP),
-                        ("06_transport_and_damage.ipynb", TRANSPORT)):
+                        ("06_transport_and_damage.ipynb", TRANSPORT),
+                        ("07_real_curves.ipynb", REAL_CURVES)):
         nbf.write(build(cells), ROOT / name)
         print(f"wrote {ROOT / name}")
