@@ -325,7 +325,8 @@ def diagnose_creep(test, base=None):
         # the closest fit with them (a chain that misses a broad spectrum leaves a slow
         # misfit that a correlated noise would absorb: every gain would be scored away)
         spectra = {flow: fit for flow in (False, True)
-                   if (fit := _spectrum_fit(test, flow)) is not None}
+                   if (fit := _spectrum_fit(test, flow)) is not None
+                   and not _too_slow(fit, test, SPECTRUM_TIME_SHARE)}
         noise = common_noise([*fits.values(), *spectra.values()])
         bic, counts = _score(fits, noise, diagnosis)
         # what removes the dominant share of the residual
@@ -455,13 +456,27 @@ def _spectrum_effects(fit):
     return _order(effects)
 
 
-def _too_slow(fit, test):
-    """The retardation times of ``fit`` longer than the test's time under load: a rise
-    the test never saw the end of (on a curve that ends in a straight line, flow or a
-    spectrum the model lacks), ``{name: value [s]}``."""
+#: a broad spectrum is an explanation only when its slowest retardation time is at most
+#: this share of the time under load: the test then saw 95 % of that mode's rise. A
+#: slower mode rises almost linearly over the test and cannot be told from flow (on the
+#: polystyrene melts of data/real a spectrum without flow, its slowest mode near the
+#: test's length, took the terminal flow from the series with flow)
+SPECTRUM_TIME_SHARE = 1 / 3
+
+
+def _too_slow(fit, test, share=1.0):
+    """The retardation times of ``fit`` longer than ``share`` of the test's time under
+    load: a rise the test never saw the end of (on a curve that ends in a straight line,
+    flow or a spectrum the model lacks), ``{name: value [s]}``."""
     return {name: p.value for name, p in fit.parameters.items()
-            if name in catalogue.PARAMETERS and catalogue.PARAMETERS[name].kind == "time"
-            and p.value > test.load_duration}
+            if _is_time(name) and p.value > share * test.load_duration}
+
+
+def _is_time(name):
+    """A retardation time of the catalogue's (t_rel, t_rel2) or of a Prony series's
+    further modes (t_rel3, ...)."""
+    spec = catalogue.PARAMETERS.get(name)
+    return spec.kind == "time" if spec else name.startswith("t_rel")
 
 
 def _uncontradicted(test, fits, bic, keys, diagnosis):
