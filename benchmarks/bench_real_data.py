@@ -27,6 +27,7 @@ Times are wall times on this machine, single run, not asserted anywhere.
 
 import importlib
 import math
+import re
 import sys
 import time
 import warnings
@@ -76,7 +77,7 @@ def _flow_viscosity(fit, test):
 def _retarded_compliance(fit, test):
     """Sum of the compliances of the springs and KV elements [1/Pa] (no flow)."""
     inverse = sum(1.0 / p.value for name, p in fit.parameters.items()
-                  if name in ("k", "k_inst", "k2") and p.value > 0)
+                  if re.fullmatch(r"k(_inst|\d*)", name) and p.value > 0)  # k, k2, k3, ...
     return inverse / _geometry(test)
 
 
