@@ -46,7 +46,7 @@ from peachcal.errors import PeachcalWarning
 from peachcal.files import REASON_SUFFIX, finite_or_null
 from peachcal.lab import catalogue
 from peachcal.lab.fit import fit_creep, fit_friction, model_curve
-from peachcal.lab.noise import NOISE_MODELS, estimate_noise, noise_neg2ll, prewhiten
+from peachcal.lab.noise import NOISE_MODELS, estimate_noise, noise_neg2ll, standardize
 from peachcal.lab.threads import one_blas_thread
 
 __all__ = ["CANDIDATES", "COINCIDENT_SHARE", "EFFECTS", "FRICTION_EFFECTS", "MAX_COMBINED",
@@ -263,9 +263,17 @@ def joint_information(fit, noise):
             span = max(float(np.max(np.abs(column))), 1e-300)
             columns.append(column * response / span)
             names.append(term.parameter.name)
-    phi = noise["phi"] if noise is not None and noise["model"] == "ar1" else 0.0
-    sigma = (noise or {}).get("sigma") or fit.statistics["rmse"]
-    jacobian = np.column_stack([prewhiten(c, test.t, phi) for c in columns]) / sigma
+    # the columns whitened or standardized as the residual is under the noise model
+    # (a linear map for each: AR(1), AR(1) + white, proportional), scaled by the sd of
+    # the residual so transformed
+    if noise is None or noise["model"] == "white":
+        jacobian = np.column_stack(columns) / (
+            (noise or {}).get("sigma") or fit.statistics["rmse"])
+    else:
+        signal = noise.get("signal", fit.curve)
+        u = standardize(fit.residual, noise, test.t, signal)
+        jacobian = np.column_stack([standardize(c, noise, test.t, signal)
+                                    for c in columns]) / float(np.sqrt(np.mean(u ** 2)))
     lengths = np.linalg.norm(jacobian, axis=0)
     unit = jacobian / np.where(lengths > 0, lengths, 1.0)
     # which parameters trade: the weakest direction of the unit columns (of J itself it
@@ -332,7 +340,8 @@ def diagnose_creep(test, base=None):
         # what removes the dominant share of the residual
         good = sorted(_dominant(test, fits, bic, diagnosis["combinations"]), key=bic.get)
     diagnosis["noise"] = None if noise is None else {
-        key: noise[key] for key in ("model", "phi", "tau_s", "sigma", "from")}
+        key: noise[key] for key in ("model", "phi", "tau_s", "sigma", "parameters", "from")
+        if key in noise}
     if partial:
         # a broad spectrum that explains more than the best chain (by BIC) is named
         spectrum = min(spectra.values(), key=lambda f: scored_bic(f, noise), default=None)
@@ -687,9 +696,13 @@ def diagnose_friction(tests, base=None):
     base = base if base is not None else fit_friction(tests, "coulomb")
     before = {"model": base.model, "rmse": base.statistics["rmse"],
               "bic": base.statistics["bic"]}
-    diagnosis = {"structured": bool(base.residual_tests["structured"]), "effects": [],
-                 "ambiguous_with": [], "before": before, "after": dict(before),
-                 "candidates": {}}
+    structured = base.residual_tests["structured"]
+    diagnosis = {"structured": None if structured is None else bool(structured),
+                 "effects": [], "ambiguous_with": [], "before": before,
+                 "after": dict(before), "candidates": {}}
+    if structured is None:  # too few trials to test the residual: null, with the reason
+        diagnosis["structured" + REASON_SUFFIX] = base.residual_tests.get(
+            "structured" + REASON_SUFFIX, "too few trials to test the residual's structure")
     fits = {}
     for effect, model in FRICTION_EFFECTS.items():
         fit = fit_friction(tests, model)

@@ -44,6 +44,8 @@ def _specimen_entry(fit):
         "specimen": {"height_m": test.specimen_height, "diameter_m": test.specimen_diameter},
         "diagnosis": {
             "structured": fit.residual_tests["structured"],
+            **({"structured" + REASON_SUFFIX: fit.residual_tests.get("structured" + REASON_SUFFIX)}
+               if fit.residual_tests["structured"] is None else {}),
             "residual_tests": {"runs_p": fit.residual_tests["runs_p"],
                                "ljung_box_p": fit.residual_tests["ljung_box_p"]},
         },
