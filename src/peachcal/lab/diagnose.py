@@ -339,6 +339,13 @@ def diagnose_creep(test, base=None):
         bic, counts = _score(fits, noise, diagnosis)
         # what removes the dominant share of the residual
         good = sorted(_dominant(test, fits, bic, diagnosis["combinations"]), key=bic.get)
+    # the explanations the named one is compared with: those that count; where none
+    # whitens, also the combinations that remove as much but did not earn their place
+    # over a part (a drift plus an offset is one effect of the catalogue, an offset's
+    # twin, the instantaneous spring, plus flow is two: when their curves coincide the
+    # two must meet on equal terms, and the material one is named)
+    rivals = good if not partial else sorted(
+        _dominant(test, fits, bic, diagnosis["combinations"], over_parts=False), key=bic.get)
     diagnosis["noise"] = None if noise is None else {
         key: noise[key] for key in ("model", "phi", "tau_s", "sigma", "parameters", "from")
         if key in noise}
@@ -351,7 +358,7 @@ def diagnose_creep(test, base=None):
     best = fits[good[0]]
     sd = best.statistics["rmse"]
     coincident, close = [], []
-    for key in good:
+    for key in rivals:
         fit = fits[key]
         if bic[key] - bic[good[0]] >= MIN_BIC_GAIN:
             continue
@@ -552,17 +559,17 @@ def removed_shares(test, base, fit):
     return overall, shares
 
 
-def _dominant(test, fits, bic, combinations_entries):
+def _dominant(test, fits, bic, combinations_entries, over_parts=True):
     """The explanations that whiten nothing but count by the partial rule: converged,
-    :data:`MIN_BIC_GAIN` over the plain fit (and over their parts, for a combination),
-    removing at least :data:`DOMINANT_SHARE` of its residual consistently
-    (:func:`removed_shares`)."""
+    :data:`MIN_BIC_GAIN` over the plain fit (and, with ``over_parts``, over their parts,
+    for a combination), removing at least :data:`DOMINANT_SHARE` of its residual
+    consistently (:func:`removed_shares`)."""
     base = fits[frozenset()]
     found = []
     for key, fit in fits.items():
         if not key or not fit.converged or bic[frozenset()] - bic[key] < MIN_BIC_GAIN:
             continue
-        if len(key) > 1 and combinations_entries["+".join(_order(key))][
+        if over_parts and len(key) > 1 and combinations_entries["+".join(_order(key))][
                 "bic_gain_over_parts"] < MIN_BIC_GAIN:
             continue
         overall, shares = removed_shares(test, base, fit)
