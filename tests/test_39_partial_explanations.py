@@ -19,8 +19,9 @@ FORCE = 2.5  # N
 
 def broad_melt(seed=0, n=3000, duration=300.0, modes=7, eta=5e5):
     """Synthetic: a broad retardation spectrum (``modes`` KV elements of equal
-    compliance, times log-spaced from 0.1 to 32 s: the test sees every rise) in series with a dashpot ``eta``
-    [N s/m], under a declared 2.5 N step, white noise of sd 0.2 um (seed ``seed``)."""
+    compliance, times log-spaced from 0.1 to 32 s: the test sees every rise) in series
+    with a dashpot ``eta`` [N s/m], under a declared 2.5 N step, white noise of sd 0.2 um
+    (seed ``seed``)."""
     rng = np.random.default_rng(seed)
     t = np.linspace(duration / n, duration, n)
     taus = np.logspace(-1.0, 1.5, modes)

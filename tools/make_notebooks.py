@@ -486,7 +486,7 @@ friction and fruits lifting off, an upper fruit rides the lower one too often
 
 
 REAL_CURVES = [
-    ("md", """# 07 — Real measured curves: a creep recovery, a melt's flow, a food tissue's relaxation
+    ("md", """# 07 — Real measured curves: a recovery, a melt's flow, a food tissue's relaxation
 
 The lab stage on curves measured by others, shipped in `data/real/` with their sources
 and licences (`data/real/README.md`; converted by `tools/convert_real_data.py`,
@@ -532,7 +532,8 @@ the BIC, without flow."""),
     diagnosis, kept = diagnose_creep(recovery, base)
 pd.DataFrame([{"model": f.model.name, "R2": f.statistics["r2"], "rmse [m]": f.statistics["rmse"],
                "structured": f.residual_tests["structured"]} for f in (base, kept)])"""),
-    ("code", """{"effects": diagnosis["effects"], "remaining": diagnosis["remaining"]["description"],
+    ("code", """{"effects": diagnosis["effects"],
+ "remaining": diagnosis["remaining"]["description"],
  "flow in the kept fit": kept.model.flow is not None,
  "retardation times [s]": [round(p.value, 3) for n, p in kept.parameters.items()
                            if n.startswith("t_rel")]}"""),
