@@ -133,7 +133,11 @@ def discrete_spectrum(kind, p, t_short, t_long):
         instant = s * np.exp(alpha * lo) / (alpha * np.pi * c)
         fluidity = s * np.exp((alpha - 1.0) * hi) / (np.pi * c * (1.0 - alpha))
         return instant, taus, masses, fluidity
-    k, tau = float(p["k"]), float(p["tau_alpha"])
+    # a fit's trial step may take k or tau_alpha to zero (a fluid fitted by a solid's
+    # element): the smallest positive float, an enormous compliance the fit then leaves,
+    # rather than a ZeroDivisionError
+    tiny = np.finfo(float).tiny
+    k, tau = max(float(p["k"]), tiny), max(float(p["tau_alpha"]), tiny)
     shift = np.log(tau)
     width = np.pi * (1.0 - alpha) / alpha  # the poles of L lie this far off the real axis
     u, w = _edges(lo - shift, hi - shift, 0.0, width)
@@ -142,7 +146,7 @@ def discrete_spectrum(kind, p, t_short, t_long):
     # J over the window), its integral by the same quadrature
     top = hi - shift
     v, wv = _edges(top, max(top, 0.0) + 40.0, 0.0, width)
-    fluidity = float(np.sum(wv * _kv_spectrum(alpha, v) * np.exp(-v))) / (tau * k)
+    fluidity = float(np.sum(wv * _kv_spectrum(alpha, v) * np.exp(-v))) / max(tau * k, tiny)
     return _kv_cumulative(alpha, lo - shift) / k, tau * np.exp(u), masses, fluidity
 
 
