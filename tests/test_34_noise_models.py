@@ -149,13 +149,15 @@ def test_white_noise_stays_white():
 
 @pytest.mark.slow
 def test_structure_test_holds_its_size_under_arma11_noise():
-    """AR(1) + white noise is not structure (<= 2 % over 200 replicates; measured
-    0.015, 3 curves: twice the whitened Ljung–Box test, once the trend test): whitened
-    by arma11 rather than called case (i) of the module docstring."""
+    """AR(1) + white noise is not structure: whitened by arma11 rather than called case
+    (i) of the module docstring (which calls most such curves structured). Measured 0.015
+    over 200 replicates (3 curves: twice the whitened Ljung–Box test, once the trend
+    test); asserted <= 4 % so that five more curves whose p-values sit at the threshold
+    may flip on another CPU's floating point without a verdict on the test."""
     rng = np.random.default_rng(10)
     calls = [residual_structure(_arma(N, 0.95, SD, SD, rng), T)["structured"]
              for _ in range(200)]
-    assert np.mean(calls) <= 0.02
+    assert np.mean(calls) <= 0.04
 
 
 @functools.cache
