@@ -46,7 +46,13 @@ from peachcal.errors import PeachcalWarning
 from peachcal.files import REASON_SUFFIX, finite_or_null
 from peachcal.lab import catalogue
 from peachcal.lab.fit import fit_creep, fit_friction, model_curve
-from peachcal.lab.noise import NOISE_MODELS, estimate_noise, noise_neg2ll, standardize
+from peachcal.lab.noise import (
+    NOISE_MODELS,
+    estimate_noise,
+    noise_neg2ll,
+    standardize,
+    structured_verdict,
+)
 from peachcal.lab.threads import one_blas_thread
 
 __all__ = ["CANDIDATES", "COINCIDENT_SHARE", "EFFECTS", "FRICTION_EFFECTS", "MAX_COMBINED",
@@ -305,15 +311,11 @@ def diagnose_creep(test, base=None):
     base = base if base is not None else fit_creep(test, "kv")
     before = {"model": base.model.name, "rmse": base.statistics["rmse"],
               "bic": base.statistics["bic"]}
-    structured = base.residual_tests["structured"]
-    diagnosis = {"structured": None if structured is None else bool(structured),
-                 "effects": [], "ambiguous_with": [], "indistinguishable_with": [],
-                 "before": before, "after": dict(before), "candidates": {},
-                 "combinations": {}}
-    if structured is None:  # too short to test: null, with the reason, and no effects
-        diagnosis["structured" + REASON_SUFFIX] = base.residual_tests.get(
-            "structured" + REASON_SUFFIX, "not tested")
-    if not structured:
+    # too short to test: null, with the reason, and no effects
+    diagnosis = {**structured_verdict(base.residual_tests), "effects": [],
+                 "ambiguous_with": [], "indistinguishable_with": [], "before": before,
+                 "after": dict(before), "candidates": {}, "combinations": {}}
+    if not diagnosis["structured"]:
         return diagnosis, base
     fit_chain = _fitter(test)
     fits = {frozenset(): base}  # frozenset of effects -> fit
@@ -388,8 +390,7 @@ def diagnose_creep(test, base=None):
     for key in close:
         ambiguous += [e for e in _order(key - named) if e not in ambiguous]
     diagnosis["ambiguous_with"] = ambiguous
-    diagnosis["after"] = {"model": _chain_name(chosen),
-                          "rmse": chosen.statistics["rmse"], "bic": chosen.statistics["bic"]}
+    diagnosis["after"] = _summary(chosen)
     diagnosis["added_parameters"] = _added_parameters(chosen, base)
     kept = _uncontradicted(test, fits, bic, [named], diagnosis)
     if not partial:
@@ -404,9 +405,7 @@ def diagnose_creep(test, base=None):
         diagnosis["kept"] = {"model": _chain_name(spectrum), "effects": _spectrum_effects(
             spectrum), "reason": f"{diagnosis['remaining']['description']} that "
             f"{_chain_name(chosen)} leaves"}
-        diagnosis["after"] = {"model": _chain_name(spectrum),
-                              "rmse": spectrum.statistics["rmse"],
-                              "bic": spectrum.statistics["bic"]}
+        diagnosis["after"] = _summary(spectrum)
         return diagnosis, spectrum
     return diagnosis, kept
 
@@ -446,13 +445,10 @@ def _by_spectrum(test, fits, bic, noise, diagnosis, spectrum):
     diagnosis["remaining"] = _remaining(test, base, base, spectrum)
     if spectrum is not None and bic[frozenset()] - scored_bic(spectrum, noise) \
             >= MIN_BIC_GAIN and not _too_slow(spectrum, test):
-        overall, shares = removed_shares(test, base, spectrum)
-        if overall >= DOMINANT_SHARE and all(v >= 0.5 * overall for v in shares.values()):
+        if _removes_dominant_share(test, base, spectrum):
             diagnosis["effects"] = _spectrum_effects(spectrum)
             diagnosis["remaining"] = _remaining(test, base, spectrum, spectrum)
-            diagnosis["after"] = {"model": _chain_name(spectrum),
-                                  "rmse": spectrum.statistics["rmse"],
-                                  "bic": spectrum.statistics["bic"]}
+            diagnosis["after"] = _summary(spectrum)
             diagnosis["added_parameters"] = _added_parameters(spectrum, base)
             return diagnosis, spectrum
     diagnosis["effects"] = [UNEXPLAINED]
@@ -516,8 +512,7 @@ def _uncontradicted(test, fits, bic, keys, diagnosis):
         f"{_chain_name(fit)} has {times}, longer than the {test.load_duration:.3g} s under "
         f"load: a rise the test never saw end; kept {_chain_name(kept)}, the best "
         "explanation whose times lie within the test")}
-    diagnosis["after"] = {"model": _chain_name(kept), "rmse": kept.statistics["rmse"],
-                          "bic": kept.statistics["bic"]}
+    diagnosis["after"] = _summary(kept)
     return kept
 
 
@@ -572,10 +567,23 @@ def _dominant(test, fits, bic, combinations_entries, over_parts=True):
         if over_parts and len(key) > 1 and combinations_entries["+".join(_order(key))][
                 "bic_gain_over_parts"] < MIN_BIC_GAIN:
             continue
-        overall, shares = removed_shares(test, base, fit)
-        if overall >= DOMINANT_SHARE and all(v >= 0.5 * overall for v in shares.values()):
+        if _removes_dominant_share(test, base, fit):
             found.append(key)
     return found
+
+
+def _removes_dominant_share(test, base, fit):
+    """The partial rule's share: ``fit`` removes at least :data:`DOMINANT_SHARE` of
+    ``base``'s residual sum of squares, and in every part of the curve that holds
+    :data:`SEGMENT_WEIGHT` of it at least half that overall share."""
+    overall, shares = removed_shares(test, base, fit)
+    return overall >= DOMINANT_SHARE and all(v >= 0.5 * overall for v in shares.values())
+
+
+def _summary(fit):
+    """``{model, rmse, bic}`` of a fit the diagnosis keeps (its ``after``)."""
+    return {"model": _chain_name(fit), "rmse": fit.statistics["rmse"],
+            "bic": fit.statistics["bic"]}
 
 
 def _remaining(test, base, chosen, spectrum):
@@ -703,13 +711,10 @@ def diagnose_friction(tests, base=None):
     base = base if base is not None else fit_friction(tests, "coulomb")
     before = {"model": base.model, "rmse": base.statistics["rmse"],
               "bic": base.statistics["bic"]}
-    structured = base.residual_tests["structured"]
-    diagnosis = {"structured": None if structured is None else bool(structured),
-                 "effects": [], "ambiguous_with": [], "before": before,
-                 "after": dict(before), "candidates": {}}
-    if structured is None:  # too few trials to test the residual: null, with the reason
-        diagnosis["structured" + REASON_SUFFIX] = base.residual_tests.get(
-            "structured" + REASON_SUFFIX, "too few trials to test the residual's structure")
+    # too few trials to test the residual: null, with the reason
+    diagnosis = {**structured_verdict(base.residual_tests), "effects": [],
+                 "ambiguous_with": [], "before": before, "after": dict(before),
+                 "candidates": {}}
     fits = {}
     for effect, model in FRICTION_EFFECTS.items():
         fit = fit_friction(tests, model)

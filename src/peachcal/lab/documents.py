@@ -10,6 +10,7 @@ from peachcal import __version__
 from peachcal.files import REASON_SUFFIX
 from peachcal.lab.diagnose import diagnose_load_levels, one_load_level
 from peachcal.lab.fit import population_summary
+from peachcal.lab.noise import structured_verdict
 
 __all__ = ["creep_document", "friction_document", "fruit_section", "now", "provenance"]
 
@@ -43,9 +44,7 @@ def _specimen_entry(fit):
                  "duration_s": test.load_duration},
         "specimen": {"height_m": test.specimen_height, "diameter_m": test.specimen_diameter},
         "diagnosis": {
-            "structured": fit.residual_tests["structured"],
-            **({"structured" + REASON_SUFFIX: fit.residual_tests.get("structured" + REASON_SUFFIX)}
-               if fit.residual_tests["structured"] is None else {}),
+            **structured_verdict(fit.residual_tests),
             "residual_tests": {"runs_p": fit.residual_tests["runs_p"],
                                "ljung_box_p": fit.residual_tests["ljung_box_p"]},
         },

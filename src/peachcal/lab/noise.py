@@ -134,7 +134,8 @@ from peachcal.files import REASON_SUFFIX as _REASON_SUFFIX
 __all__ = ["AR1_TAU_SHARE", "LJUNG_BOX_LAG", "MIN_SAMPLES", "NOISE_ALPHA", "NOISE_MODELS",
            "RHO_MAX", "STRUCTURE_ALPHA", "TREND_DEGREE", "ar1_log_det", "estimate_noise",
            "gls_minimize", "noise_log_det", "noise_minimize", "noise_neg2ll", "prewhiten",
-           "residual_structure", "standardize", "too_short_reason", "trend_test"]
+           "residual_structure", "standardize", "structured_verdict", "too_short_reason",
+           "trend_test"]
 
 #: size of the structure verdict: the share of clean curves called structured, at most
 #: (Bonferroni over the tests that decide). 0.005, so that the diagnosis's false alarms
@@ -612,6 +613,16 @@ def _runs_test(series):
     if n < 50:  # continuity correction (SAS), as statsmodels
         z = z - 0.5 if z > 0.5 else (z + 0.5 if z < 0.5 else 0.0)
     return float(2 * ndtr(-abs(z / sd)))
+
+
+def structured_verdict(tests):
+    """``{"structured": bool}`` of :func:`residual_structure`'s result, or, where the
+    residual could not be tested, ``{"structured": None, "structured_reason": why}``:
+    what a document or a diagnosis says of it."""
+    if tests["structured"] is None:
+        key = "structured" + _REASON_SUFFIX
+        return {"structured": None, key: tests.get(key, "not tested")}
+    return {"structured": bool(tests["structured"])}
 
 
 def residual_structure(residual, t=None, *, alpha=STRUCTURE_ALPHA, lag=LJUNG_BOX_LAG,
